@@ -200,7 +200,7 @@ class TsdfEstimator(LeafSystem):
     .. pydrake_system::
 
         name: TsdfEstimator
-        input_ports: [stereo_frame]
+        input_ports: [stereo_frame, X_WC_odometry]
         output_ports: [X_WC, status, raycast_depth, raycast_normals, heightmap]
 
     Every ``period`` s (from ``offset``, just after StereoDepth's update) a new stereo frame is
@@ -211,6 +211,11 @@ class TsdfEstimator(LeafSystem):
     world, unit) are the surface prediction at the last pose, at the resolution of the finest
     tracking level (``track_level``: 320x240 by default); ``heightmap`` a
     :class:`HeightMap` of the ground (x, y grid in world, z, NaN unknown).
+
+    ``X_WC_odometry`` (optional, 12 like ``X_WC``): the camera pose from the robot's own
+    odometry (joint encoders and the kinematics). When connected, ICP starts from the motion
+    it reports since the last fused frame, applied to the last estimate, instead of from a
+    constant-velocity guess; the estimate still comes from ICP against the model.
 
     The TSDF volume (tens of MB) lives in this system, not in the context (a context copy
     per update would cost more than the fusion): the discrete state holds the pose and the
@@ -228,6 +233,8 @@ class TsdfEstimator(LeafSystem):
         self.pipeline = None
         self._new_pipeline()
         self._frame_port = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
+        self._odometry_port = self.DeclareVectorInputPort("X_WC_odometry", 12)
+        self._odometry_last = None
         self._pose = self.DeclareDiscreteState(np.concatenate([self._X_WC0[:3, :4].ravel(),
                                                                [0, 0, 0, math.nan]]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
@@ -258,6 +265,7 @@ class TsdfEstimator(LeafSystem):
             track_level=cfg.track_level)
         self.history = []
         self._last_t = math.nan
+        self._odometry_last = None
 
     def _init(self, context, state):
         self._new_pipeline()
@@ -269,7 +277,15 @@ class TsdfEstimator(LeafSystem):
         if frame.depth is None or frame.t == self._last_t:
             return
         self._last_t = frame.t
-        res = self.pipeline.process(frame.depth)
+        guess, odo = None, None
+        if self._odometry_port.HasValue(context):
+            odo = np.eye(4)
+            odo[:3, :4] = np.asarray(self._odometry_port.Eval(context)).reshape(3, 4)
+            if self._odometry_last is not None:
+                guess = self.pipeline.X_WC @ (np.linalg.inv(self._odometry_last) @ odo)
+        res = self.pipeline.process(frame.depth, guess)
+        if res.accepted and odo is not None:
+            self._odometry_last = odo
         self.history.append({"t": frame.t, "X_WC": res.X_WC, "accepted": res.accepted,
                              "reason": res.reason, "times_ms": res.times_ms,
                              "valid_fraction": res.valid_fraction})

@@ -523,7 +523,9 @@ class KinectFusion:
             return self.X_WC.copy()
         return self.X_WC @ (np.linalg.inv(self._X_prev) @ self.X_WC)
 
-    def process(self, depth: np.ndarray) -> FrameResult:
+    def process(self, depth: np.ndarray, X_guess: np.ndarray | None = None) -> FrameResult:
+        """Track, fuse and predict one depth frame. ``X_guess``: the ICP's starting pose (an
+        odometry prediction, e.g. the robot's kinematics); None: the constant-velocity guess."""
         import time
 
         from vbdrake.vision.icp import downsample_maps, icp_frame_to_model
@@ -544,7 +546,8 @@ class KinectFusion:
         else:
             t0 = time.perf_counter()
             result = icp_frame_to_model(
-                maps, self.model, self.intrinsics[self.track_level:], self.X_WC, self.predicted_pose(),
+                maps, self.model, self.intrinsics[self.track_level:], self.X_WC,
+                self.predicted_pose() if X_guess is None else np.asarray(X_guess, float),
                 self.icp_iterations, self.icp_distance, self.icp_angle)
             times["icp"] = 1e3 * (time.perf_counter() - t0)
             if not result.converged:
