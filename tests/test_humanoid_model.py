@@ -156,9 +156,20 @@ def test_sole_contacts_are_the_foot_geometry_corners(standing):
         X_WS = plant.GetFrameByName(hm.SOLE_FRAMES[side], instance).CalcPoseInWorld(plant_context)
         frame_id = plant.GetBodyFrameIdOrThrow(foot.index())
         geometries = inspector.GetGeometries(frame_id, Role.kProximity)
-        assert len(geometries) == 4
+        assert len(geometries) == 5  # four sole corners and the shell above the sole
+        shells = [g for g in geometries if inspector.GetName(g).endswith(hm.FOOT_SHELL)]
+        assert len(shells) == 1
+        shell = inspector.GetShape(shells[0])
+        assert isinstance(shell, Box)
+        p_SC = X_WS.inverse() @ query.GetPoseInWorld(shells[0]).translation()
+        # Its bottom face is clear of the sole plane, its footprint the sole's.
+        assert p_SC[2] - shell.height() / 2 == pytest.approx(hm.FOOT_SHELL_CLEARANCE, abs=1e-12)
+        assert shell.width() == pytest.approx(FootGeometry().length)
+        assert shell.depth() == pytest.approx(FootGeometry().width)
         lowest_points = []
         for g in geometries:
+            if g == shells[0]:
+                continue
             shape = inspector.GetShape(g)
             assert isinstance(shape, Sphere)
             p_WG = query.GetPoseInWorld(g).translation()

@@ -98,6 +98,9 @@ NECK_TILT_OFFSET = 0.05  # neck tilt axis above the pan joint
 UPPER_ARM_LENGTH = 0.25
 FOREARM_LENGTH = 0.30  # elbow to the end of the hand
 SOLE_CONTACT_RADIUS = 0.005  # radius of the four sole-corner collision spheres
+FOOT_SHELL = "foot_shell"  # collision name of the foot's volume above the sole
+FOOT_SHELL_CLEARANCE = 0.012  # m between the sole and the shell's bottom face
+FOOT_SHELL_HEIGHT = 0.05  # m
 SOLE_FRICTION = 1.0  # rubber sole: static and dynamic Coulomb friction coefficient
 
 _DEG = math.pi / 180.0
@@ -261,6 +264,11 @@ def _leg(side: str, s: float, foot: FootGeometry) -> tuple[list[Link], list[Join
         for cx, cy in foot.corners()
     )
     sole_plate = Shape("box", (foot.length, foot.width, plate), (0.0, 0.0, sole_z + 0.5 * plate))
+    # The foot's volume above the sole, FOOT_SHELL_CLEARANCE clear of flat ground: it never
+    # touches a floor the sole stands on, and catches the toe, heel or edges of a swing foot
+    # that hits the terrain (a toe stub; the sole corners alone would miss most of them).
+    shell = Shape("box", (foot.length, foot.width, FOOT_SHELL_HEIGHT),
+                  (0.0, 0.0, sole_z + FOOT_SHELL_CLEARANCE + 0.5 * FOOT_SHELL_HEIGHT))
     ankle_block = Shape(
         "box", (0.09, 0.08, ANKLE_HEIGHT - plate), (0.0, 0.0, -0.5 * (ANKLE_HEIGHT + plate))
     )
@@ -273,7 +281,8 @@ def _leg(side: str, s: float, foot: FootGeometry) -> tuple[list[Link], list[Join
         Link(p + "shank", 2.1, shank, _STEEL, visuals=((Shape("sphere", (0.055,)), _DARK),),
              collisions=(shank_collision,)),
         Link(p + "ankle_link", 0.5, Shape("box", (0.08, 0.07, 0.07)), _DARK),
-        Link(p + "foot", 1.5, foot_body, _STEEL, visuals=((sole_plate, _RUBBER), (ankle_block, _STEEL)), collisions=corners,
+        Link(p + "foot", 1.5, foot_body, _STEEL, visuals=((sole_plate, _RUBBER), (ankle_block, _STEEL)),
+             collisions=corners + (shell,),
              frames=((f"{side}_sole", (0.0, 0.0, sole_z), (0.0, 0.0, 0.0)),)),
     ]
     hip = (0.0, s * 0.5 * foot.lateral_separation, -HIP_YAW_OFFSET)  # legs straight onto the feet
@@ -424,7 +433,10 @@ def _link_sdf(link: Link, pose_line: str) -> list[str]:
                 f"<drake:mu_static>{_num(SOLE_FRICTION)}</drake:mu_static>"
                 "</drake:proximity_properties>"
             )
-        name = f"sole_corner_{i}" if link.name.endswith("foot") else f"collision_{i}"
+        if link.name.endswith("foot"):
+            name = FOOT_SHELL if shape.kind == "box" else f"sole_corner_{i}"
+        else:
+            name = f"collision_{i}"
         out += [
             f'      <collision name="{name}">',
             f"        {_pose(shape.xyz, shape.rpy)}",
@@ -551,14 +563,14 @@ def set_nominal_joints(plant, context, model_instance=None, posture: dict | None
 
 
 def set_standing_pose(plant, context, x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
-                      model_instance=None) -> None:
-    """Put the robot in the nominal posture, soles flat on z = 0, midway between the sole
-    centres at (x, y), facing ``yaw``; all velocities zero."""
+                      model_instance=None, posture: dict | None = None) -> None:
+    """Put the robot in the nominal posture (or ``posture``: joint name -> angle), soles flat
+    on z = 0, midway between the sole centres at (x, y), facing ``yaw``; all velocities zero."""
     for name, value in (("x", x), ("y", y), ("yaw", yaw)):
         if not math.isfinite(value):
             raise ValueError(f"standing pose {name} must be finite, got {value!r}")
     instance = _instance(plant, model_instance)
-    set_nominal_joints(plant, context, instance)
+    set_nominal_joints(plant, context, instance, posture)
     pelvis = plant.GetBodyByName(PELVIS, instance)
     plant.SetFreeBodyPose(context, pelvis, RigidTransform())
     plant.SetFreeBodySpatialVelocity(context, pelvis, SpatialVelocity(np.zeros(3), np.zeros(3)))
