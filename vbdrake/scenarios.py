@@ -26,6 +26,7 @@ from vbdrake.control.config import HumanoidConfig
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.vision.config import ReconstructionConfig
 from vbdrake.vision.servo_config import ServoConfig
+from vbdrake.terrain.config import RoughTerrainConfig
 
 DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
 
@@ -56,6 +57,7 @@ KIND_MODULES = {
     "humanoid": "vbdrake.control.experiment",
     "reconstruct": "vbdrake.vision.reconstruction_experiment",
     "servo": "vbdrake.vision.servo_experiment",
+    "rough": "vbdrake.terrain.experiment",
 }
 
 
@@ -82,6 +84,7 @@ class Scenario:
     humanoid: HumanoidConfig = dc.field(default_factory=HumanoidConfig)
     reconstruction: ReconstructionConfig = dc.field(default_factory=ReconstructionConfig)
     servo: ServoConfig = dc.field(default_factory=ServoConfig)
+    rough: RoughTerrainConfig = dc.field(default_factory=RoughTerrainConfig)
 
     def validate(self) -> None:
         if self.kind not in KIND_MODULES:

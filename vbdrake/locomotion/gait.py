@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.cart_table import integrate_jerk
 from vbdrake.locomotion.herdt import HerdtMpc, MpcSolution
 from vbdrake.locomotion.timing import LEFT, RIGHT, GaitSchedule, other_side
 from vbdrake.parameters import WalkingParameters
@@ -58,10 +57,12 @@ def quintic(p0, v0, a0, pf, duration):
 def eval_poly(coef, tau):
     """Value, first and second derivative of sum_i coef[i] tau^i (coef (6, k))."""
     tau = max(tau, 0.0)
-    powers = tau ** np.arange(6)
-    d1 = np.array([0, 1, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])
-    d2 = np.array([0, 0, 2, 6 * tau, 12 * tau**2, 20 * tau**3])
-    return powers @ coef, d1 @ coef, d2 @ coef
+    t2 = tau * tau
+    t3 = t2 * tau
+    r = np.array([[1.0, tau, t2, t3, t3 * tau, t3 * t2],  # one product for all three
+                  [0.0, 1.0, 2 * tau, 3 * t2, 4 * t3, 5 * t3 * tau],
+                  [0.0, 0.0, 2.0, 6 * tau, 12 * t2, 20 * t3]]) @ coef
+    return r[0], r[1], r[2]
 
 
 def swing_height(tau: float, duration: float, apex: float):
@@ -71,6 +72,30 @@ def swing_height(tau: float, duration: float, apex: float):
     dz = apex * 64 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2) / duration
     ddz = apex * 64 * (6 * s * (1 - s) ** 3 - 18 * s**2 * (1 - s) ** 2 + 6 * s**3 * (1 - s)) / duration**2
     return z, dz, ddz
+
+
+def smoothstep(u: float):
+    """10u^3 - 15u^4 + 6u^5 on [0, 1] and its first two derivatives (zero at both ends)."""
+    u = min(max(u, 0.0), 1.0)
+    return (u**3 * (10 - 15 * u + 6 * u * u), 30 * u * u * (1 - u) ** 2,
+            60 * u * (1 - u) * (1 - 2 * u))
+
+
+SWING_RISE = 0.35  # fraction of the swing spent rising to the apex (and descending from it)
+
+
+def terrain_swing_height(tau: float, duration: float, z_start: float, z_land: float,
+                         apex: float, rise: float = SWING_RISE):
+    """Swing height over terrain: up from ``z_start`` to ``apex`` in the first ``rise`` of the
+    swing, level, down to ``z_land`` in the last ``rise``; C2, at rest at both ends. The foot
+    is high before it has moved far forward and stays high until it is over its landing."""
+    s = min(max(tau / duration, 0.0), 1.0)
+    T = rise * duration
+    if s <= 0.5:
+        f, df, ddf = smoothstep(tau / T)
+        return z_start + (apex - z_start) * f, (apex - z_start) * df / T, (apex - z_start) * ddf / T**2
+    f, df, ddf = smoothstep((duration - tau) / T)
+    return z_land + (apex - z_land) * f, -(apex - z_land) * df / T, (apex - z_land) * ddf / T**2
 
 
 @dc.dataclass
@@ -83,12 +108,21 @@ class SwingPlan:
     t_poly: float  # time the polynomial starts
     coef: np.ndarray  # (6, 3) quintic for (x, y, yaw)
     frozen: bool = False
+    z_start: float = 0.0  # ground height at lift-off
+    z_land: float = 0.0  # ground height at the landing target
+    apex: float | None = None  # sole height to pass at (terrain); None: flat, step_height
 
     def evaluate(self, t: float, apex: float):
         p, v, a = eval_poly(self.coef, min(t, self.t_land) - self.t_poly)
         if t >= self.t_land:
             v, a = np.zeros(3), np.zeros(3)
-        z, dz, ddz = swing_height(t - self.t_lift, self.t_land - self.t_lift, apex)
+        duration = self.t_land - self.t_lift
+        if self.apex is None:
+            z, dz, ddz = swing_height(t - self.t_lift, duration, apex)
+            z += self.z_start
+        else:
+            z, dz, ddz = terrain_swing_height(t - self.t_lift, duration, self.z_start,
+                                              self.z_land, self.apex)
         return p, v, a, (z, dz, ddz)
 
 
@@ -111,6 +145,18 @@ class GeneratorState:
     solve_ms: list = dc.field(default_factory=list)
     last_status: str = ""
     user: dict = dc.field(default_factory=dict)  # memory of subclasses (e.g. converged)
+    heights: dict = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})  # ground z
+    # The support height the CoM height is relative to (thesis ch. 6: the cart-table model
+    # on the support foot): a smooth ramp (z_from, z_to, t_start, duration) begun at each
+    # landing towards the new support foot's ground height.
+    support_z: tuple = (0.0, 0.0, 0.0, 1.0)
+
+
+def support_height(st: GeneratorState, t: float):
+    """The support height at t, and its first two time derivatives."""
+    z0, z1, t0, dur = st.support_z
+    f, df, ddf = smoothstep((t - t0) / dur)
+    return z0 + (z1 - z0) * f, (z1 - z0) * df / dur, (z1 - z0) * ddf / dur**2
 
 
 def initial_state(params: WalkingParameters, com_xy=(0.0, 0.0), yaw: float = 0.0) -> GeneratorState:
@@ -129,15 +175,20 @@ def initial_state(params: WalkingParameters, com_xy=(0.0, 0.0), yaw: float = 0.0
 def plan_state_at(st: GeneratorState, t: float):
     """(c_hat_x, c_hat_y, theta_hat) of the current plan at t (first jerk held)."""
     dt = t - st.plan_t0
-    cx = integrate_jerk(st.c_hat_x, st.jerk_x[0], dt)
-    cy = integrate_jerk(st.c_hat_y, st.jerk_y[0], dt)
-    th = integrate_jerk(st.theta_hat, st.yaw_jerk[0], dt)
-    return cx, cy, th
+    # integrate_jerk's formulas on plain floats (this runs at every output evaluation).
+    out = []
+    for s, j in ((st.c_hat_x, st.jerk_x[0]), (st.c_hat_y, st.jerk_y[0]),
+                 (st.theta_hat, st.yaw_jerk[0])):
+        c, cd, cdd = (float(v) for v in s)
+        j = float(j)
+        out.append(np.array([c + cd * dt + cdd * dt * dt / 2.0 + j * dt**3 / 6.0,
+                             cd + cdd * dt + j * dt * dt / 2.0, cdd + j * dt]))
+    return tuple(out)
 
 
 def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, measured=None,
              yaw_target=None, extras=None, walk: bool | None = None,
-             lateral_hint: float | None = None) -> MpcSolution | None:
+             lateral_hint: float | None = None, terrain=None) -> MpcSolution | None:
     """Advance the generator to the sample time t and solve the MPC from there.
 
     ``walk``: walk (True) or stop in double support (False); None (the default) walks while
@@ -148,6 +199,10 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     or None to continue the plan. The initial acceleration is the one the ZMP applied now
     implies, c_ddot = (g / c_z)(c - z) (eq. 3.5): the ZMP stays continuous from tick to tick
     and a push shows up where it physically acts, in the CoM position and velocity.
+    ``terrain``: None (flat ground at z = 0) or an object with ``landing(side, pose) -> z``
+    (the ground height at a landing target (x, y, yaw)) and ``swing_apex(side, start, z_start,
+    target) -> z`` (the height the sole passes at, fixed at lift-off) (:class:`~vbdrake.locomotion.
+    footholds.FootholdPlanner`).
     """
     p = mpc.params
     ref = np.asarray(reference_velocity, float)
@@ -168,7 +223,11 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     if st.swing is not None and t >= st.swing.t_land - EPS:
         side = st.swing.side
         st.feet[side] = tuple(float(v) for v in st.swing.target)
-        st.placed.append(Footstep(side, *st.feet[side], t_land=st.swing.t_land))
+        st.heights[side] = float(st.swing.z_land)
+        st.placed.append(Footstep(side, *st.feet[side], t_land=st.swing.t_land,
+                                  z=st.heights[side]))
+        z_now = support_height(st, t)[0]
+        st.support_z = (z_now, st.heights[side], t, p.double_support + p.single_support)
         st.swing = None
 
     stop = (float(np.max(np.abs(ref))) < p.stop_velocity_threshold) if walk is None else not walk
@@ -186,8 +245,14 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
                 fs.t_lift = t
                 break
         start = st.feet[side]
+        z0 = st.heights[side]
+        apex = None
+        if terrain is not None:  # over the ground to the last plan's landing of this foot
+            guess = next(((f.x, f.y, f.yaw) for f in st.planned if f.side == side), start)
+            apex = terrain.swing_apex(side, start, z0, guess)
         st.swing = SwingPlan(side, t, st.schedule.t_land(c), start, start, t,
-                             quintic(start, np.zeros(3), np.zeros(3), start, 1.0))
+                             quintic(start, np.zeros(3), np.zeros(3), start, 1.0),
+                             z_start=z0, z_land=z0, apex=apex)
 
     horizon = st.schedule.horizon(t, mpc.n_footsteps)
     sol = mpc.solve(t, cx, cy, th, st.feet, horizon, ref, yaw_target, extras)
@@ -214,7 +279,8 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
             pos, vel, acc = eval_poly(sw.coef, t - sw.t_poly)
             if t <= sw.t_lift + EPS:
                 pos, vel, acc = np.array(sw.start, float), np.zeros(3), np.zeros(3)
-            st.swing = dc.replace(sw, target=target, t_poly=t,
+            z_land = sw.z_land if terrain is None else terrain.landing(sw.side, target)
+            st.swing = dc.replace(sw, target=target, t_poly=t, z_land=z_land,
                                   coef=quintic(pos, vel, acc, np.array(target), sw.t_land - t))
     return sol
 
@@ -236,10 +302,11 @@ def evaluate(st: GeneratorState, params: WalkingParameters, t: float) -> Referen
     """All references at time t >= plan_t0 (between two samples)."""
     cx, cy, th = plan_state_at(st, t)
     h = params.com_height
-    com = np.array([cx[0], cy[0], h, cx[1], cy[1], 0.0, cx[2], cy[2], 0.0])
+    zs, dzs, ddzs = support_height(st, t)
+    com = np.array([cx[0], cy[0], h + zs, cx[1], cy[1], dzs, cx[2], cy[2], ddzs])
     zmp = np.array([cx[0] - h / params.gravity * cx[2], cy[0] - h / params.gravity * cy[2]])
     phase, side, tau, dur = st.schedule.phase_at(t)
-    feet = {s: (f[0], f[1], 0.0, f[2]) for s, f in st.feet.items()}
+    feet = {s: (f[0], f[1], st.heights[s], f[2]) for s, f in st.feet.items()}
     swing = None
     if st.swing is not None and t < st.swing.t_land + EPS:
         sw = st.swing

@@ -33,6 +33,7 @@ class StairsConfig:
     run: float = 0.30
     start: float = 2.6
     width: float = 1.4
+    top_run: float = 0.0  # m, length of the top tread (a landing to walk on); 0: ``run``
 
 
 @dc.dataclass

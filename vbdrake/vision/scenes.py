@@ -131,8 +131,9 @@ def scene_boxes(cfg: ReconstructionConfig) -> list[SceneBox]:
         s = cfg.stairs
         for i in range(s.count):
             top = (i + 1) * s.rise
-            boxes.append(SceneBox((s.start + (i + 0.5) * s.run, 0.0, top / 2),
-                                  (s.run, s.width, top), 0.0, "tread", f"step_{i}"))
+            run = s.top_run if (i == s.count - 1 and s.top_run > 0) else s.run
+            boxes.append(SceneBox((s.start + i * s.run + 0.5 * run, 0.0, top / 2),
+                                  (run, s.width, top), 0.0, "tread", f"step_{i}"))
     boxes += [object_box(o, f"object_{i}") for i, o in enumerate(cfg.objects)]
     return boxes
 

@@ -1,0 +1,429 @@
+"""The ``rough`` scenario kind: the humanoid walking on rough terrain from its stereo
+reconstruction (thesis ch. 6, Fig. 6.5): the perception-decision-action loop of ch. 1.
+
+Diagram: MultibodyPlant (discrete, 1 ms) + SceneGraph with the textured scene (a board lying
+across the path, or stairs; collision geometry in the plant, textures for the cameras) ->
+two RgbdSensors on the humanoid's head -> StereoDepth -> TsdfEstimator (ICP started from the
+robot's kinematic odometry) -> height map -> TerrainPatternGenerator (footholds, landing
+heights, swing apex, CoM height over the support foot) -> WholeBodyController (early-contact
+compliance) -> plant. With ``rough.perception`` off (``rough-unknown``) there are no cameras
+and no map: the plain generator walks as on flat ground.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vbdrake.control import humanoid_model as hm
+from vbdrake.scenarios import BuiltDiagram, _zoh_source, standard_loggers
+from vbdrake.vision import scenes
+from vbdrake.vision import stereo as st
+
+
+def posture(scenario) -> dict:
+    """The nominal posture with the scenario's neck tilt (held by the controller)."""
+    q = hm.nominal_posture()
+    q["neck_tilt"] = math.radians(scenario.rough.neck_tilt_deg)
+    return q
+
+
+def start_polygon(scenario) -> np.ndarray:
+    """``rough.known_start`` as a ccw polygon in world."""
+    x0, x1, y0, y1 = scenario.rough.known_start
+    c, s = math.cos(scenario.initial_yaw), math.sin(scenario.initial_yaw)
+    px, py = scenario.initial_com
+    local = np.array([[x1, y1], [x0, y1], [x0, y0], [x1, y0]])
+    return local @ np.array([[c, s], [-s, c]]) + np.array([px, py])
+
+
+def map_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The TSDF's box: from behind the start to ``map_length`` ahead, floor to above the
+    highest box (axis-aligned, for a walk along +x)."""
+    r, cfg = scenario.rough, scenario.reconstruction
+    x0, y0 = scenario.initial_com
+    top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(cfg)] + [0.0])
+    m = cfg.volume_margin
+    lo = np.array([x0 - 0.4, y0 - r.map_half_width, -m])
+    hi = np.array([x0 + r.map_length, y0 + r.map_half_width, top + m])
+    return lo, hi
+
+
+def add_terrain(plant, scene_graph, cfg, friction: float = hm.SOLE_FRICTION) -> list:
+    """The ground (a half-space) and the scene's boxes as collision geometry welded to the
+    world; their textured visuals for the cameras and Meshcat go to SceneGraph
+    (:func:`vbdrake.vision.scenes.add_scene`). Returns the boxes."""
+    from pydrake.geometry import Box, HalfSpace
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.plant import CoulombFriction
+
+    mu = CoulombFriction(friction, friction)
+    world = plant.world_body()
+    plant.RegisterCollisionGeometry(world, RigidTransform(), HalfSpace(), "ground_collision", mu)
+    boxes = scenes.scene_boxes(cfg)
+    for b in boxes:
+        plant.RegisterCollisionGeometry(world, RigidTransform(RotationMatrix(b.R_WB()), list(b.center)),
+                                        Box(*b.size), f"{b.name}_collision", mu)
+    scenes.add_scene(scene_graph, cfg)
+    return boxes
+
+
+def true_height(boxes, x, y) -> np.ndarray:
+    """The true terrain height at (x, y) (arrays): the top of the highest box over the point,
+    else the floor."""
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    z = np.zeros(x.shape)
+    for b in boxes:
+        p = np.stack([x - b.center[0], y - b.center[1]], axis=-1) @ b.R_WB()[:2, :2]
+        inside = (np.abs(p[..., 0]) <= b.size[0] / 2) & (np.abs(p[..., 1]) <= b.size[1] / 2)
+        z = np.where(inside, np.maximum(z, b.center[2] + b.size[2] / 2), z)
+    return z
+
+
+def add_head_cameras(builder, plant, scene_graph, intr: st.Intrinsics):
+    """Two RgbdSensors on the humanoid's head at its camera frames (rectified by
+    construction: same orientation, the baseline along the image x axis)."""
+    from pydrake.geometry import (
+        ClippingRange,
+        ColorRenderCamera,
+        DepthRange,
+        DepthRenderCamera,
+        RenderCameraCore,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.systems.sensors import RgbdSensor
+
+    core = RenderCameraCore("vtk", intr.camera_info(), ClippingRange(0.05, 30.0), RigidTransform())
+    color, depth = ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(0.06, 29.0))
+    head = plant.GetBodyByName(hm.HEAD)
+    parent = plant.GetBodyFrameIdOrThrow(head.index())
+    sensors = []
+    for side, name in (("left", hm.LEFT_CAMERA), ("right", hm.RIGHT_CAMERA)):
+        X_HC = plant.GetFrameByName(name).GetFixedPoseInBodyFrame()
+        s = builder.AddNamedSystem(f"{side}_camera", RgbdSensor(parent, X_HC, color, depth))
+        builder.Connect(scene_graph.get_query_output_port(), s.query_object_input_port())
+        sensors.append(s)
+    return sensors
+
+
+def build(scenario, meshcat=None) -> BuiltDiagram:
+    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vbdrake.control.experiment import PelvisPush, SolePoses
+    from vbdrake.control.systems import (
+        CenterOfMassEstimator,
+        FootForceEstimator,
+        WholeBodyController,
+    )
+    from vbdrake.locomotion.systems import WalkingPatternGenerator
+    from vbdrake.terrain.systems import CameraPoses, TerrainPatternGenerator, ToeStubMonitor
+
+    rough, cfg, params = scenario.rough, scenario.reconstruction, scenario.walking
+    rough.validate()
+    cfg.validate()
+    dt = scenario.control_period
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=scenario.humanoid.plant_time_step,
+                             discrete_contact_approximation="lagged"), builder)
+    hm.add_humanoid(plant)
+    boxes = add_terrain(plant, scene_graph, cfg)
+    plant.Finalize()
+    plant.set_name("plant")
+    q_posture = posture(scenario)
+    ctx0 = plant.CreateDefaultContext()
+    hm.set_standing_pose(plant, ctx0, *scenario.initial_com, scenario.initial_yaw, posture=q_posture)
+    q0 = plant.GetPositions(ctx0)
+
+    common = dict(initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
+    if rough.perception:
+        gen = TerrainPatternGenerator(params, footholds=rough.footholds,
+                                      known_ground=[(start_polygon(scenario), 0.0)], **common)
+    else:
+        gen = WalkingPatternGenerator(params, **common)
+    gen = builder.AddNamedSystem("pattern_generator", gen)
+    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
+        plant, params.foot, control_period=scenario.humanoid.controller_period, nominal_q=q0))
+    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
+    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
+    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
+    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
+    stubs = builder.AddNamedSystem("toe_stubs", ToeStubMonitor(plant, scene_graph))
+    sched = scenario.command_schedule()
+    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
+                                                                   [v for _, v in sched]))
+    state = plant.get_state_output_port()
+    for sys_ in (com_est, soles):
+        builder.Connect(state, sys_.get_input_port())
+    builder.Connect(state, wbc.GetInputPort("estimated_state"))
+    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
+    builder.Connect(plant.get_contact_results_output_port(), stubs.get_input_port())
+    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
+    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
+    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference"):
+        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
+    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
+    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+
+    systems = {"plant": plant, "wbc": wbc, "q0": q0, "boxes": boxes, "stubs": stubs,
+               "scene_graph": scene_graph}
+    if rough.perception:
+        from vbdrake.vision.reconstruction_systems import StereoDepth, TsdfEstimator
+
+        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+        intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
+        left, right = add_head_cameras(builder, plant, scene_graph, intr)
+        period = cfg.camera_period
+        offset = 0.4 * scenario.humanoid.plant_time_step  # between two plant steps
+        stereo = builder.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
+                                                                    seed=scenario.seed))
+        builder.Connect(left.color_image_output_port(), stereo.GetInputPort("left_image"))
+        builder.Connect(right.color_image_output_port(), stereo.GetInputPort("right_image"))
+        cam = builder.AddNamedSystem("camera_odometry", CameraPoses(plant))
+        builder.Connect(state, cam.get_input_port())
+        X_WC0 = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(ctx0).GetAsMatrix4()
+        est = builder.AddNamedSystem("tsdf_estimator", TsdfEstimator(
+            cfg, intr, map_bounds(scenario), X_WC0, period, 1.5 * offset))
+        builder.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
+        builder.Connect(cam.get_output_port(), est.GetInputPort("X_WC_odometry"))
+        builder.Connect(est.GetOutputPort("heightmap"), gen.get_height_map_input_port())
+        systems.update({"stereo": stereo, "estimator": est, "camera_odometry": cam,
+                        "left_camera": left, "right_camera": right})
+
+    loggers = standard_loggers(
+        builder, dt, com_est.get_output_port(), ffe.GetOutputPort("cop"), gen,
+        ref.get_output_port(), push.GetOutputPort("force"),
+        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
+        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"))
+    if rough.perception:
+        systems["camera_true_log"] = _log(builder, systems["camera_odometry"].get_output_port(),
+                                      cfg.camera_period, "camera_true")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration))
+        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
+                                       ContactVisualizerParams(newtons_per_meter=600.0))
+    diagram = builder.Build()
+    diagram.set_name(f"vbdrake_{scenario.name or 'rough'}")
+    built = BuiltDiagram(diagram, gen, com_est, loggers, systems=systems)
+
+    def initialize(root_context):
+        hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
+                             *scenario.initial_com, scenario.initial_yaw, posture=q_posture)
+        systems["wall0"] = time.perf_counter()  # for the time budget
+
+    built.initialize = initialize
+    built.extra_columns = lambda context: humanoid_columns(loggers, context)
+    built.extra_metrics = lambda table, context: rough_metrics(scenario, table, context, built)
+    built.after_run = lambda out, table, context: write_outputs(Path(out), scenario, table,
+                                                                context, built, meshcat)
+    return built
+
+
+def _log(builder, port, period, name):
+    from pydrake.systems.primitives import LogVectorOutput
+
+    logger = LogVectorOutput(port, builder, period)
+    logger.set_name(f"log_{name}")
+    return logger
+
+
+def humanoid_columns(loggers, context) -> dict:
+    s = loggers["soles"].FindLog(context).data()
+    fn = loggers["fn"].FindLog(context).data()
+    zmp = loggers["zmp"].FindLog(context).data()
+    cols = {"cop_x": zmp[0], "cop_y": zmp[1], "pelvis_z": s[8], "fn_left": fn[0],
+            "fn_right": fn[1]}
+    for i, side in enumerate(hm.SIDES):
+        for j, k in enumerate(("x", "y", "z", "yaw")):
+            cols[f"{side}_sole_{k}"] = s[4 * i + j]
+    com = loggers["com"].FindLog(context).data()
+    cols["com_z"] = com[2]
+    cols["com_ref_z"] = loggers["com_ref"].FindLog(context).data()[2]
+    return cols
+
+
+def landed_footsteps(scenario, table, built) -> list[dict]:
+    """Each landing after the start: where the plant's foot landed (measured), the height
+    the generator planned for it, and the true terrain height under the sole's centre."""
+    from vbdrake.control.experiment import measured_footsteps
+
+    st_ = built.generator.generator_state(built.systems["context_generator"])
+    planned = [f for f in st_.placed if f.t_land > 0]
+    boxes = built.systems["boxes"]
+    out = []
+    for m in measured_footsteps(table):
+        if m["t_land"] <= 0:
+            continue
+        cands = [f for f in planned if f.side == m["side"]]
+        if not cands:
+            continue
+        f = min(cands, key=lambda f: abs(f.t_land - m["t_land"]))
+        if abs(f.t_land - m["t_land"]) > 0.5 * scenario.walking.step_period:
+            continue
+        i = int(np.searchsorted(table["t"], m["t_land"]))
+        i = min(i + int(0.1 / scenario.control_period), len(table["t"]) - 1)
+        z_meas = float(table[f"{m['side']}_sole_z"][i])
+        out.append({"side": m["side"], "t_land": m["t_land"], "x": m["x"], "y": m["y"],
+                    "z_planned": float(f.z), "z_true": float(true_height(boxes, m["x"], m["y"])),
+                    "z_sole": z_meas})
+    return out
+
+
+def rough_metrics(scenario, table, context, built) -> dict:
+    from vbdrake.control.experiment import humanoid_metrics
+
+    built.systems["context_generator"] = built.generator.GetMyContextFromRoot(context)
+    m = humanoid_metrics(scenario, table, context, built)
+    landed = landed_footsteps(scenario, table, built)
+    err = [abs(s["z_planned"] - s["z_true"]) for s in landed]
+    stubs = built.systems["stubs"].events
+    m.update({
+        "landings": len(landed),
+        "landing_height_error_max_m": float(max(err)) if err else math.nan,
+        "landing_height_error_mean_m": float(np.mean(err)) if err else math.nan,
+        "highest_landing_m": float(max((s["z_true"] for s in landed), default=0.0)),
+        "toe_stubs": len(stubs),
+        "toe_stub_events": stubs[:20],
+    })
+    est = built.systems.get("estimator")
+    if est is not None:
+        m.update(perception_metrics(scenario, built, context))
+    m.update(time_budget(scenario, built, context))
+    built.systems["landed"] = landed
+    return m
+
+
+def perception_metrics(scenario, built, context) -> dict:
+    """Tracking against the true camera pose, and where the time went."""
+    est, stereo = built.systems["estimator"], built.systems["stereo"]
+    log = built.systems["camera_true_log"].FindLog(context)
+    t_true, X_true = log.sample_times(), log.data()
+    errs = []
+    for h in est.history:
+        k = int(np.argmin(np.abs(t_true - h["t"])))
+        if abs(t_true[k] - h["t"]) < 0.5 * scenario.reconstruction.camera_period and h["accepted"]:
+            errs.append(np.linalg.norm(h["X_WC"][:3, 3] - X_true[:, k].reshape(3, 4)[:, 3]))
+
+    def med(key):
+        v = [h["times_ms"][key] for h in est.history if key in h["times_ms"]]
+        return float(np.median(v)) if v else math.nan
+
+    return {"frames_fused": int(sum(h["accepted"] for h in est.history)),
+            "frames_rejected": int(sum(not h["accepted"] for h in est.history)),
+            "ate_rmse_m": float(np.sqrt(np.mean(np.square(errs)))) if errs else math.nan,
+            "stereo_ms": float(np.median(stereo.stereo_ms)) if stereo.stereo_ms else math.nan,
+            "preprocess_ms": med("preprocess"), "icp_ms": med("icp"),
+            "integrate_ms": med("integrate"), "raycast_ms": med("raycast")}
+
+
+def time_budget(scenario, built, context) -> dict:
+    """Wall seconds per simulated second since initialization, and the part of it each
+    timed stage took (the rest: the plant's contact solver, rendering the two cameras, the
+    Drake/Python plumbing and logging)."""
+    sim = context.get_time()
+    wall = time.perf_counter() - built.systems.get("wall0", math.nan)
+    wbc = built.systems["wbc"]
+    st_ = built.generator.generator_state(built.systems["context_generator"])
+    parts = {"whole_body_controller": 1e-3 * float(np.sum(wbc.tick_ms)),
+             "pattern_generator_mpc": 1e-3 * float(np.sum(st_.solve_ms))}
+    est = built.systems.get("estimator")
+    if est is not None:
+        parts["stereo_matching"] = 1e-3 * float(np.sum(built.systems["stereo"].stereo_ms))
+        parts["tsdf_pipeline"] = 1e-3 * float(sum(sum(h["times_ms"].values()) for h in est.history))
+    parts["rest"] = wall - sum(parts.values())
+    return {"wall_per_sim_s": wall / sim if sim > 0 else math.nan,
+            "wall_s_per_sim_s_by_part": {k: v / sim for k, v in parts.items()}}
+
+
+def write_outputs(out: Path, scenario, table, context, built, meshcat=None) -> None:
+    import csv
+
+    from vbdrake.control.experiment import write_measured_footsteps
+
+    write_measured_footsteps(out, table)
+    with open(out / "landings.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["side", "t_land", "x", "y", "z_planned", "z_true", "z_sole"])
+        for s in built.systems.get("landed", []):
+            w.writerow([s["side"], f"{s['t_land']:.3f}", f"{s['x']:.4f}", f"{s['y']:.4f}",
+                        f"{s['z_planned']:.4f}", f"{s['z_true']:.4f}", f"{s['z_sole']:.4f}"])
+    est = built.systems.get("estimator")
+    if est is not None:
+        from vbdrake.vision.mesh import volume_mesh, write_ply
+        from vbdrake.vision.reconstruction_experiment import draw_mesh
+        from vbdrake.vision.reconstruction_systems import heightmap_of
+
+        hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
+        np.savez_compressed(out / "heightmap.npz", x=hmap.x, y=hmap.y, z=hmap.z)
+        V, T = volume_mesh(est.pipeline.volume, scenario.reconstruction.min_fused_weight)
+        write_ply(out / "surface.ply", V, T)
+        if meshcat is not None:
+            draw_mesh(meshcat, V, T)
+    if meshcat is not None:
+        draw_footsteps(meshcat, built, scenario)
+    plot_rough(out / "rough_walk.png", scenario, table, built)
+
+
+def draw_footsteps(meshcat, built, scenario) -> None:
+    """The landed footsteps as thin boxes at their planned heights (left blue, right red)."""
+    from pydrake.geometry import Box, Rgba
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    foot = scenario.walking.foot
+    for k, s in enumerate(built.systems.get("landed", [])):
+        path = f"/rough/footsteps/{k:02d}"
+        colour = Rgba(0.2, 0.4, 0.9, 0.6) if s["side"] == "left" else Rgba(0.9, 0.3, 0.2, 0.6)
+        meshcat.SetObject(path, Box(foot.length, foot.width, 0.004), colour)
+        meshcat.SetTransform(path, RigidTransform(RotationMatrix(), [s["x"], s["y"], s["z_planned"] + 0.002]))
+
+
+def plot_rough(path, scenario, table, built) -> None:
+    """Side view: true terrain, the reconstructed height along the path, the soles' heights,
+    the CoM height (measured, reference) and the planned landing heights."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    boxes = built.systems["boxes"]
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    xs = np.linspace(min(table["com_x"]) - 0.5, max(table["com_x"]) + 1.0, 800)
+    ax[0].fill_between(xs, -0.02, true_height(boxes, xs, 0.1 * np.ones_like(xs)), color="0.8",
+                       label="true terrain (y = 0.1)")
+    est = built.systems.get("estimator")
+    if est is not None:
+        from vbdrake.vision.reconstruction_systems import heightmap_of
+
+        hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
+        j = int(np.argmin(np.abs(hmap.y - 0.1)))
+        ax[0].plot(hmap.x, hmap.z[j], ".", ms=2, color="tab:green", label="reconstructed (y = 0.1)")
+    for side, c in (("left", "tab:blue"), ("right", "tab:red")):
+        ax[0].plot(table[f"{side}_sole_x"], table[f"{side}_sole_z"], color=c, lw=1,
+                   label=f"{side} sole")
+    landed = built.systems.get("landed", [])
+    ax[0].plot([s["x"] for s in landed], [s["z_planned"] for s in landed], "k+", ms=9,
+               label="planned landing height")
+    ax[0].set_ylabel("z (m)")
+    ax[0].set_ylim(-0.03, max(0.2, max((s["z_true"] for s in landed), default=0) + 0.15))
+    ax[0].legend(loc="upper left", fontsize=8)
+    ax[0].set_title(f"{scenario.name}: the soles over the terrain")
+    ax[1].plot(table["com_x"], table["com_z"], label="CoM z (plant)")
+    ax[1].plot(table["com_x"], table["com_ref_z"], "--", label="CoM z reference")
+    ax[1].set_ylim(scenario.walking.com_height - 0.05,
+                   scenario.walking.com_height + 0.05 + max((s["z_true"] for s in landed), default=0))
+    ax[1].set_xlabel("x (m)")
+    ax[1].set_ylabel("CoM z (m)")
+    ax[1].legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,177 @@
+"""Drake systems of the rough-terrain walk: the pattern generator that reads the height map,
+the head cameras' pose from the robot's kinematics, and the toe-stub monitor."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
+
+from vbdrake.control import humanoid_model as hm
+from vbdrake.locomotion.footholds import (
+    FootholdConstraint,
+    FootholdEvaluator,
+    FootholdParameters,
+    FootholdPlanner,
+    HeightGrid,
+)
+from vbdrake.locomotion.herdt import FootstepReachabilityConstraint, ZmpSupportConstraint, place
+from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.parameters import WalkingParameters
+
+
+class TerrainPatternGenerator(WalkingPatternGenerator):
+    """The walking pattern generator on a height map (thesis ch. 6.1, Fig. 6.5).
+
+    .. pydrake_system::
+
+        name: TerrainPatternGenerator
+        input_ports:
+        - reference_velocity
+        - com_state
+        - height_map
+        output_ports:
+        - com_reference
+        - zmp_reference
+        - trunk_yaw
+        - support_phase
+        - left_foot_pose
+        - right_foot_pose
+        - swing_foot_reference
+        - support_foot_pose
+        - footsteps
+
+    The same MPC with one more constraint set, :class:`~vbdrake.locomotion.footholds.
+    FootholdConstraint`: every footstep of the horizon inside the safe interval of the map
+    along its direction (no sole half on an edge, none on unknown cells). Each landing gets
+    its height from the map, each swing an apex above the mapped ground it passes over, and
+    the CoM height reference follows the support foot's ground (``com_reference`` z is
+    ``com_height`` above it, ramped over the step after each landing).
+
+    ``height_map``: an object with ``x`` (nx,), ``y`` (ny,), ``z`` (ny, nx) in world, NaN
+    unknown (the TsdfEstimator's ``heightmap``), or None. The ground under the feet and the
+    ``known_ground`` polygons [(polygon (k, 2) ccw, z)] count as known where the map has
+    nothing: the robot stands there.
+    """
+
+    def __init__(self, params: WalkingParameters | None = None, *,
+                 footholds: FootholdParameters | None = None, known_ground=(), **kwargs):
+        params = params if params is not None else WalkingParameters()
+        sets = kwargs.pop("constraint_sets", None)
+        sets = list(sets) if sets is not None else [ZmpSupportConstraint(),
+                                                     FootstepReachabilityConstraint()]
+        super().__init__(params, constraint_sets=sets + [FootholdConstraint()], **kwargs)
+        self.planner = FootholdPlanner(
+            FootholdEvaluator(params.foot, footholds),
+            (min(params.reachability_x), max(params.reachability_x)),
+            params.foot.lateral_separation)
+        self.known_ground = [(np.asarray(poly, float), float(z)) for poly, z in known_ground]
+        self._height_map_port = self.DeclareAbstractInputPort("height_map", Value[object](None))
+
+    def get_height_map_input_port(self):
+        return self._height_map_port
+
+    def grid(self, context, st) -> HeightGrid | None:
+        """The map of this tick, with the ground under the feet and ``known_ground`` filled
+        in where it is unknown."""
+        if not self._height_map_port.HasValue(context):
+            return None
+        hmap = self._height_map_port.Eval(context)
+        if hmap is None:
+            return None
+        grid = HeightGrid.of(hmap)
+        sole = np.asarray(self.params.foot.corners())
+        for side, pose in st.feet.items():
+            grid = grid.fill_unknown(place(sole, pose), st.heights[side])
+        for poly, z in self.known_ground:
+            grid = grid.fill_unknown(poly, z)
+        return grid
+
+    def mpc_extras(self, context) -> dict:
+        return {"footholds": self.planner}
+
+    def tick_options(self, context, state) -> dict:
+        grid = self.grid(context, state)
+        self.planner.update(grid, state.planned)
+        return {"terrain": self.planner if grid is not None else None}
+
+
+class CameraPoses(LeafSystem):
+    """The left camera's pose in world (12: [R_WC | p_WC] row by row) from the plant state:
+    the robot's kinematic odometry for the TSDF's ICP, and the ground truth of its ATE."""
+
+    def __init__(self, plant, frame_name: str = hm.LEFT_CAMERA):
+        super().__init__()
+        self.plant = plant
+        self._ctx = plant.CreateDefaultContext()
+        self._frame = plant.GetFrameByName(frame_name)
+        nx = plant.num_positions() + plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("estimated_state", nx)
+        self.DeclareVectorOutputPort("X_WC", 12, self._calc)
+
+    def _calc(self, context, out):
+        self.plant.SetPositionsAndVelocities(self._ctx, self._state.Eval(context))
+        out.SetFromVector(self._frame.CalcPoseInWorld(self._ctx).GetAsMatrix34().ravel())
+
+
+class ToeStubMonitor(LeafSystem):
+    """Counts toe stubs: a swing foot hitting the terrain. A stub starts when the foot's
+    shell (its volume above the sole) touches anything, or when a sole corner touches with a
+    contact normal more than ``max_normal_angle`` from the vertical (the edge or riser of a
+    step); overlapping contacts of one foot count once. Publishes every ``period``."""
+
+    def __init__(self, plant, scene_graph, period: float = 0.002,
+                 max_normal_angle: float = math.radians(45.0)):
+        super().__init__()
+        self.plant = plant
+        self._scene_graph = scene_graph
+        self._feet = {plant.GetBodyByName(hm.FOOT_BODIES[s]).index(): s for s in hm.SIDES}
+        self._cos = math.cos(max_normal_angle)
+        self._results = self.DeclareAbstractInputPort(
+            "contact_results", plant.get_contact_results_output_port().Allocate())
+        self._shells = None
+        self.events: list[dict] = []
+        self._touching = {s: False for s in hm.SIDES}
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._check)
+        self.DeclareInitializationPublishEvent(self._reset)
+
+    def _reset(self, context):
+        self.events.clear()
+        self._touching = {s: False for s in hm.SIDES}
+
+    def _shell_ids(self):
+        if self._shells is None:
+            inspector = self._scene_graph.model_inspector()
+            self._shells = {}
+            for body, side in self._feet.items():
+                frame = self.plant.GetBodyFrameIdOrThrow(body)
+                for g in inspector.GetGeometries(frame):
+                    if inspector.GetName(g).endswith(hm.FOOT_SHELL):
+                        self._shells[g] = side
+        return self._shells
+
+    def _check(self, context):
+        results = self._results.Eval(context)
+        shells = self._shell_ids()
+        now = {s: None for s in hm.SIDES}
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pair = info.point_pair()
+            # nhat_BA_W points from B into A: along the force on A.
+            for g, body, sign in ((pair.id_A, info.bodyA_index(), 1.0),
+                                  (pair.id_B, info.bodyB_index(), -1.0)):
+                side = self._feet.get(body)
+                if side is None:
+                    continue
+                n = sign * np.asarray(pair.nhat_BA_W)  # the normal pushing on the foot
+                if g in shells:
+                    now[side] = "shell"
+                elif n[2] < self._cos and now[side] is None:
+                    now[side] = "sole corner on an edge"
+        t = context.get_time()
+        for side in hm.SIDES:
+            if now[side] is not None and not self._touching[side]:
+                self.events.append({"t": t, "side": side, "what": now[side]})
+            self._touching[side] = now[side] is not None
