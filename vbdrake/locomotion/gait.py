@@ -175,15 +175,18 @@ def initial_state(params: WalkingParameters, com_xy=(0.0, 0.0), yaw: float = 0.0
 def plan_state_at(st: GeneratorState, t: float):
     """(c_hat_x, c_hat_y, theta_hat) of the current plan at t (first jerk held)."""
     dt = t - st.plan_t0
-    # integrate_jerk's formulas on plain floats (this runs at every output evaluation).
-    out = []
-    for s, j in ((st.c_hat_x, st.jerk_x[0]), (st.c_hat_y, st.jerk_y[0]),
-                 (st.theta_hat, st.yaw_jerk[0])):
-        c, cd, cdd = (float(v) for v in s)
-        j = float(j)
-        out.append(np.array([c + cd * dt + cdd * dt * dt / 2.0 + j * dt**3 / 6.0,
-                             cd + cdd * dt + j * dt * dt / 2.0, cdd + j * dt]))
-    return tuple(out)
+    # This runs at every output evaluation: integrate_jerk on plain floats.
+    return (_integrate_jerk(st.c_hat_x, st.jerk_x[0], dt),
+            _integrate_jerk(st.c_hat_y, st.jerk_y[0], dt),
+            _integrate_jerk(st.theta_hat, st.yaw_jerk[0], dt))
+
+
+def _integrate_jerk(state, jerk, dt: float) -> np.ndarray:
+    """cart_table.integrate_jerk of a (3,) state, its formulas on plain floats."""
+    c, cd, cdd = np.asarray(state, dtype=float).tolist()
+    j = float(jerk)
+    return np.array([c + cd * dt + cdd * dt * dt / 2.0 + j * dt**3 / 6.0,
+                     cd + cdd * dt + j * dt * dt / 2.0, cdd + j * dt])
 
 
 def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, measured=None,
