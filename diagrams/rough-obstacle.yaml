@@ -8,7 +8,16 @@ commands:
     v: [0.2, 0.0, 0.0]
   - t: 13.0
     v: [0.0, 0.0, 0.0]
+walking:
+  # The forward reach the MPC may use (HRP-2 steps 0.3 m and more; the default 0.28 m cannot step
+  # from the board's safe front to the ground beyond its occlusion shadow).
+  reachability_x: [-0.28, -0.2, 0.0, 0.2, 0.32]
+rough:
+  footholds:
+    edge_margin: 0.015  # m, the sole's clearance from an edge
+    sample_spacing: 0.01  # m, the map's cell
 reconstruction:
+  heightmap_cell: 0.01  # m (voxels are 8 mm)
   scene: floor-objects
   camera_period: 0.2
   objects:

@@ -10,6 +10,12 @@ commands:
     v: [0.0, 0.0, 0.0]
 rough:
   perception: false
+  footholds:
+    edge_margin: 0.015
+walking:
+  # The forward reach the MPC may use (HRP-2 steps 0.3 m and more; the default 0.28 m cannot step
+  # from the board's safe front to the ground beyond its occlusion shadow).
+  reachability_x: [-0.28, -0.2, 0.0, 0.2, 0.32]
 reconstruction:
   scene: floor-objects
   objects:

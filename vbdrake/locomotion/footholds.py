@@ -35,6 +35,10 @@ class FootholdParameters:
     search_step: float = 0.01  # m between the offsets searched
     swing_clearance: float = 0.06  # m of the sole above the highest cell it passes over
     swing_corridor_margin: float = 0.03  # m around the sole's path checked for obstacles
+    # s: the swing foot rises for this long before it moves forward, and is over its landing
+    # this long before it lands (it goes up and comes down nearly vertically).
+    horizontal_delay: float = 0.1
+    horizontal_early: float = 0.1
 
     def validate(self) -> None:
         for f in dc.fields(self):
@@ -264,6 +268,8 @@ class FootholdPlanner:
         self.lateral_separation = lateral_separation
         self.overshoot = 0.08  # m beyond the planned target checked by the swing apex
         self.hysteresis = 0.03  # m an interval must be nearer by to replace the last one
+        self.horizontal_delay = evaluator.params.horizontal_delay
+        self.horizontal_early = evaluator.params.horizontal_early
         self.grid: HeightGrid | None = None
         self.references: dict = {}  # round(t_land, 6) -> (x, y, yaw) of the previous plan
         self.rows: list[FootholdRow] = []

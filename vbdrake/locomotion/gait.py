@@ -111,11 +111,25 @@ class SwingPlan:
     z_start: float = 0.0  # ground height at lift-off
     z_land: float = 0.0  # ground height at the landing target
     apex: float | None = None  # sole height to pass at (terrain); None: flat, step_height
+    # Over terrain the foot moves forward only between (t_lift + delay, t_land - early): it
+    # rises before it moves towards an obstacle and is over its landing before it descends.
+    horizontal_delay: float = 0.0
+    horizontal_early: float = 0.0
+
+    def window(self) -> tuple[float, float]:
+        """(start, end) of the horizontal motion."""
+        return self.t_lift + self.horizontal_delay, self.t_land - self.horizontal_early
+
+    def horizontal(self, t: float):
+        """(x, y, yaw) of the quintic and its two derivatives at t (at rest outside it)."""
+        t1 = self.window()[1]
+        p, v, a = eval_poly(self.coef, min(t, t1) - self.t_poly)
+        if t >= t1 or t < self.t_poly:
+            v, a = np.zeros(3), np.zeros(3)
+        return p, v, a
 
     def evaluate(self, t: float, apex: float):
-        p, v, a = eval_poly(self.coef, min(t, self.t_land) - self.t_poly)
-        if t >= self.t_land:
-            v, a = np.zeros(3), np.zeros(3)
+        p, v, a = self.horizontal(t)
         duration = self.t_land - self.t_lift
         if self.apex is None:
             z, dz, ddz = swing_height(t - self.t_lift, duration, apex)
@@ -204,7 +218,8 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     and a push shows up where it physically acts, in the CoM position and velocity.
     ``terrain``: None (flat ground at z = 0) or an object with ``landing(side, pose) -> z``
     (the ground height at a landing target (x, y, yaw)) and ``swing_apex(side, start, z_start,
-    target) -> z`` (the height the sole passes at, fixed at lift-off) (:class:`~vbdrake.locomotion.
+    target) -> z`` (the height the sole passes at, fixed at lift-off), and ``horizontal_delay`` and
+    ``horizontal_early`` (s: the swing's forward motion starts that late and ends that early) (:class:`~vbdrake.locomotion.
     footholds.FootholdPlanner`).
     """
     p = mpc.params
@@ -249,13 +264,15 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
                 break
         start = st.feet[side]
         z0 = st.heights[side]
-        apex = None
+        apex, delay, early = None, 0.0, 0.0
         if terrain is not None:  # over the ground to the last plan's landing of this foot
             guess = next(((f.x, f.y, f.yaw) for f in st.planned if f.side == side), start)
             apex = terrain.swing_apex(side, start, z0, guess)
-        st.swing = SwingPlan(side, t, st.schedule.t_land(c), start, start, t,
+            delay, early = terrain.horizontal_delay, terrain.horizontal_early
+        st.swing = SwingPlan(side, t, st.schedule.t_land(c), start, start, t + delay,
                              quintic(start, np.zeros(3), np.zeros(3), start, 1.0),
-                             z_start=z0, z_land=z0, apex=apex)
+                             z_start=z0, z_land=z0, apex=apex, horizontal_delay=delay,
+                             horizontal_early=early)
 
     horizon = st.schedule.horizon(t, mpc.n_footsteps)
     sol = mpc.solve(t, cx, cy, th, st.feet, horizon, ref, yaw_target, extras)
@@ -279,12 +296,14 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     if sw is not None and st.planned and st.planned[0].side == sw.side:
         if t < sw.t_land - p.landing_freeze + EPS and sol.success:
             target = (st.planned[0].x, st.planned[0].y, st.planned[0].yaw)
-            pos, vel, acc = eval_poly(sw.coef, t - sw.t_poly)
+            pos, vel, acc = sw.horizontal(t)
             if t <= sw.t_lift + EPS:
                 pos, vel, acc = np.array(sw.start, float), np.zeros(3), np.zeros(3)
             z_land = sw.z_land if terrain is None else terrain.landing(sw.side, target)
-            st.swing = dc.replace(sw, target=target, t_poly=t, z_land=z_land,
-                                  coef=quintic(pos, vel, acc, np.array(target), sw.t_land - t))
+            t0, t1 = sw.window()
+            t0 = max(t, t0)
+            st.swing = dc.replace(sw, target=target, t_poly=t0, z_land=z_land,
+                                  coef=quintic(pos, vel, acc, np.array(target), t1 - t0))
     return sol
 
 

@@ -1,0 +1,92 @@
+"""The humanoid on rough terrain through the full loop (issue 7): stereo RgbdSensors ->
+StereoDepth -> TsdfEstimator -> footholds -> TerrainPatternGenerator -> WholeBodyController ->
+MultibodyPlant; and the same board with perception off. Files read back as a user would."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from vbdrake.scenarios import load_scenario, run_scenario
+from vbdrake.terrain.experiment import true_height
+from vbdrake.vision import scenes
+from vbdrake.viz.plots import read_trajectory
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = {}
+    for name in ("rough-obstacle", "rough-stairs", "rough-unknown"):
+        d = tmp_path_factory.mktemp(name)
+        run_scenario(load_scenario(name), d, progress=False)
+        out[name] = d
+    return out
+
+
+def read(d):
+    m = json.loads((d / "metrics.json").read_text())
+    with open(d / "landings.csv") as fh:
+        landings = [{k: (v if k == "side" else float(v)) for k, v in row.items()}
+                    for row in csv.DictReader(fh)]
+    return m, landings, read_trajectory(d / "trajectory.csv")
+
+
+def test_rough_obstacle_is_crossed_on_the_board_without_a_stub(runs):
+    m, landings, t = read(runs["rough-obstacle"])
+    board = load_scenario("rough-obstacle").reconstruction.objects[0]
+    back = board.position[0] - board.size[0] / 2
+    front = board.position[0] + board.size[0] / 2
+    assert not m["fell"] and m["wbc_failures"] == 0 and m["qp_failures"] == 0
+    assert m["toe_stubs"] == 0
+    # Every landed foot's planned height within 1 cm of the true terrain under it.
+    assert landings and max(abs(s["z_planned"] - s["z_true"]) for s in landings) <= 0.01
+    assert m["landing_height_error_max_m"] <= 0.01
+    # It stood on the board (5 cm up) and then walked off beyond it.
+    assert any(abs(s["z_true"] - board.size[2]) < 1e-9 for s in landings)
+    assert max(s["x"] for s in landings) > front + 0.1
+    assert t["com_x"][-1] > front
+    # No sole landed across an edge: each landed sole entirely on or entirely off the board.
+    half = load_scenario("rough-obstacle").walking.foot.length / 2
+    for s in landings:
+        assert s["x"] + half < back or s["x"] - half > front or back < s["x"] - half < s["x"] + half < front
+
+
+def test_rough_stairs_are_climbed_tread_by_tread(runs):
+    m, landings, t = read(runs["rough-stairs"])
+    sc = load_scenario("rough-stairs")
+    stairs = sc.reconstruction.stairs
+    assert not m["fell"] and m["wbc_failures"] == 0 and m["qp_failures"] == 0
+    assert m["toe_stubs"] == 0
+    assert max(abs(s["z_planned"] - s["z_true"]) for s in landings) <= 0.01
+    treads = sorted({round(s["z_true"], 6) for s in landings})
+    expected = [round(k * stairs.rise, 6) for k in range(stairs.count + 1)]
+    assert treads == expected  # every tread stepped on, the top reached
+    # The CoM height reference followed the support foot up: com_height above the ground
+    # planned for the last landing (the top, as mapped).
+    last = max(landings, key=lambda s: s["t_land"])
+    assert t["com_ref_z"][-1] == pytest.approx(sc.walking.com_height + last["z_planned"], abs=1e-4)
+    assert last["z_true"] == pytest.approx(stairs.count * stairs.rise)
+    assert t["com_z"][-1] == pytest.approx(t["com_ref_z"][-1], abs=0.02)
+    # The reconstructed map holds each tread's height to within 1 cm.
+    hm = np.load(runs["rough-stairs"] / "heightmap.npz")
+    boxes = scenes.scene_boxes(sc.reconstruction)
+    for b in boxes[:stairs.count]:
+        i = np.argmin(np.abs(hm["x"] - b.center[0]))
+        j = np.argmin(np.abs(hm["y"] - 0.0))
+        assert hm["z"][j, i] == pytest.approx(true_height(boxes, hm["x"][i], hm["y"][j]), abs=0.01)
+
+
+def test_without_perception_the_robot_stubs_its_toe_on_the_board_and_falls(runs):
+    """rough-unknown: the same board, the generator walking as on flat ground (a constant
+    5 cm swing, every landing planned at z = 0). What perception buys."""
+    m, landings, t = read(runs["rough-unknown"])
+    board = load_scenario("rough-unknown").reconstruction.objects[0]
+    back = board.position[0] - board.size[0] / 2
+    assert m["toe_stubs"] >= 1  # it stubs ...
+    first = m["toe_stub_events"][0]
+    i = np.searchsorted(t["t"], first["t"])
+    toe = t[f"{first['side']}_sole_x"][i] + load_scenario("rough-unknown").walking.foot.length / 2
+    assert abs(toe - back) < 0.05  # ... its toe on the board's near edge
+    assert m["fell"]  # ... and falls
+    assert m["landing_height_error_max_m"] >= board.size[2] - 1e-9  # planned flat, landed on it
