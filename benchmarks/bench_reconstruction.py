@@ -3,7 +3,7 @@ against OpenCV 5's own TSDF volume and ICP odometry (cv2.Volume, cv2.Odometry), 
 same recorded stereo frames of a reconstruct scenario, at equal voxel size.
 
     python benchmarks/bench_reconstruction.py [--scenario reconstruct-floor]
-        [--set KEY=VALUE ...] [--frames N]
+        [--set KEY=VALUE ...] [--frames N] [--repeat R] [--frames-file PATH] [--hash]
 
 It runs the scenario's diagram once with ``reconstruction.record_frames`` on, keeps the
 stereo depth of every frame (the StereoDepth output, the same input for both), then replays
@@ -15,9 +15,16 @@ the frames through:
 - both again with the true camera poses (fusion and raycast only: no tracking);
 - with ``--hash``, OpenCV's hashed TSDF (cv2.VolumeType_HashTSDF) as well.
 
-Printed per variant: per-frame time (median, p95) of the tracking/fusion/raycast stages
-(stereo excluded: it is shared and printed once), mean and 95th-percentile surface error and
-completeness in the region of interest (the scenario's metrics), and the ATE when tracked.
+Stereo (the scenario's matcher, :func:`vbdrake.vision.stereo.depth_from_pair`) is timed on
+the recorded grey pairs and is the same for every variant. Printed per variant: the median
+per-frame time of each stage (stereo, filter = bilateral filter and pyramid, track = ICP or
+cv2.Odometry, integrate, raycast), the per-frame total with stereo (median and p95 over the
+frames), mean and 95th-percentile surface error and completeness in the region of interest
+(the scenario's metrics), and the ATE. With ``--repeat R`` the timed replays run R times,
+the variants alternating, and each figure is the median over the runs of the per-run
+medians (the accuracy is the same in every run). The load average is printed first: the
+machine is shared. ``--frames-file`` keeps the recorded frames in a pickle (recorded once,
+then reused).
 """
 
 from __future__ import annotations
@@ -39,6 +46,23 @@ def record(scenario):
     sim.Initialize()
     sim.AdvanceTo(scenario.duration)
     return built.systems["recorder"].frames, built.systems["stereo"].stereo_ms
+
+
+def stereo_times(frames, scenario) -> list[float]:
+    """ms per frame of the stereo stage on the recorded grey pairs (what StereoDepth times)."""
+    from vbdrake.vision import reconstruction_experiment as rx
+    from vbdrake.vision import stereo as st
+
+    cfg = scenario.reconstruction
+    block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
+    matcher = st.make_matcher(cfg.matcher, block, cfg.min_disparity, cfg.num_disparities)
+    fx = rx.intrinsics_of(cfg).fx
+    out = []
+    for f in frames:
+        t0 = time.perf_counter()
+        st.depth_from_pair(matcher, f["left"], f["right"], cfg, fx)
+        out.append(1e3 * (time.perf_counter() - t0))
+    return out
 
 
 def surface_metrics(points, frames, scenario, volume_like):
@@ -75,15 +99,17 @@ def run_ours(frames, scenario, tracked: bool):
                            icp_angle=math.radians(cfg.icp_angle_deg), track_level=cfg.track_level)
     times, errs = [], []
     for f in frames:
-        t0 = time.perf_counter()
-        if tracked:
-            r = kf.process(f["depth_stereo"])
-        else:  # fusion and raycast at the true pose
+        if not tracked:  # fusion and raycast at the true pose
             kf.X_WC = f["X_WC"]
             kf.model = None
             kf._X_prev = None
-            r = kf.process(f["depth_stereo"])
-        times.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        r = kf.process(f["depth_stereo"])
+        wall = 1e3 * (time.perf_counter() - t0)
+        t = r.times_ms
+        times.append({"filter": t.get("preprocess", 0.0), "track": t.get("icp", 0.0),
+                      "integrate": t.get("integrate", 0.0), "raycast": t.get("raycast", 0.0),
+                      "wall": wall})
         errs.append(np.linalg.norm(r.X_WC[:3, 3] - f["X_WC"][:3, 3]))
     V, _ = volume_mesh(vol, cfg.min_fused_weight)
     return times, V, float(np.sqrt(np.mean(np.square(errs)))), (vol.origin, vol.upper)
@@ -139,11 +165,15 @@ def run_opencv(frames, scenario, tracked: bool, hashed: bool = False):
                 failures += 1
         elif not tracked:
             X = f["X_WC"].copy()
+        t1 = time.perf_counter()
         vol.integrate(depth, X.astype(np.float32))
+        t2 = time.perf_counter()
         points, _ = vol.raycast(X.astype(np.float32))
         model_depth = np.ascontiguousarray(np.asarray(points)[..., 2], np.float32)
         model_depth[~np.isfinite(model_depth)] = 0.0
-        times.append(1e3 * (time.perf_counter() - t0))
+        t3 = time.perf_counter()
+        times.append({"filter": 0.0, "track": 1e3 * (t1 - t0), "integrate": 1e3 * (t2 - t1),
+                      "raycast": 1e3 * (t3 - t2), "wall": 1e3 * (t3 - t0)})
         errs.append(np.linalg.norm(X[:3, 3] - f["X_WC"][:3, 3]))
     pts, _ = vol.fetchPointsNormals()
     P = np.asarray(pts).reshape(-1, np.asarray(pts).shape[-1])[:, :3].astype(np.float64)
@@ -151,7 +181,13 @@ def run_opencv(frames, scenario, tracked: bool, hashed: bool = False):
     return times, P, float(np.sqrt(np.mean(np.square(errs)))), (lo, hi), failures
 
 
+STAGES = ("filter", "track", "integrate", "raycast")
+
+
 def main(argv=None) -> int:
+    import os
+    import pickle
+
     from vbdrake.scenarios import load_scenario
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -159,34 +195,65 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--frames", type=int, default=0, help="use the first N frames (0: all)")
     ap.add_argument("--hash", action="store_true", help="also OpenCV's hashed TSDF (HashTSDF)")
+    ap.add_argument("--repeat", type=int, default=1, help="timed replays per variant")
+    ap.add_argument("--frames-file", default="", help="pickle of the recorded frames (reused)")
     args = ap.parse_args(argv)
     sc = load_scenario(args.scenario, ["reconstruction.record_frames=true"] + args.set)
     cfg = sc.reconstruction
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+          f"({os.cpu_count()} cores)")
     t0 = time.perf_counter()
-    frames, stereo_ms = record(sc)
+    if args.frames_file and os.path.exists(args.frames_file):
+        with open(args.frames_file, "rb") as fh:
+            frames = pickle.load(fh)
+        how = f"loaded from {args.frames_file}"
+    else:
+        frames, _ = record(sc)
+        how = f"recorded in {time.perf_counter() - t0:.1f} s"
+        if args.frames_file:
+            with open(args.frames_file, "wb") as fh:
+                pickle.dump(frames, fh)
     if args.frames:
         frames = frames[: args.frames]
-    print(f"{sc.name}: {len(frames)} frames recorded in {time.perf_counter() - t0:.1f} s; "
-          f"{cfg.width}x{cfg.height}, voxel {1e3 * cfg.voxel_size:.1f} mm, truncation "
-          f"{1e3 * cfg.truncation:.0f} mm; stereo ({cfg.matcher}) median "
-          f"{np.median(stereo_ms):.1f} ms (shared, not below)")
-    rows = []
+    print(f"{sc.name}: {len(frames)} frames {how}; {cfg.width}x{cfg.height}, voxel "
+          f"{1e3 * cfg.voxel_size:.1f} mm, truncation {1e3 * cfg.truncation:.0f} mm, "
+          f"stereo {cfg.matcher}")
     variants = [("vbdrake", True), ("opencv", True), ("vbdrake", False), ("opencv", False)]
     if args.hash:
         variants += [("opencv-hash", True), ("opencv-hash", False)]
-    for name, tracked in variants:
-        if name == "vbdrake":
-            times, P, ate, box = run_ours(frames, sc, tracked)
-            extra = ""
-        else:
-            times, P, ate, box, failures = run_opencv(frames, sc, tracked, name == "opencv-hash")
-            extra = f", odometry failures {failures}" if tracked else ""
-        err, p95, comp = surface_metrics(P, frames, sc, box)
+    runs = {v: [] for v in variants}  # per run: (stereo ms, stage dicts) per frame
+    accuracy = {}
+    for rep in range(args.repeat):
+        for v in variants:
+            name, tracked = v
+            stereo = stereo_times(frames, sc)
+            if name == "vbdrake":
+                times, P, ate, box = run_ours(frames, sc, tracked)
+                extra = ""
+            else:
+                times, P, ate, box, failures = run_opencv(frames, sc, tracked, name == "opencv-hash")
+                extra = f", odometry failures {failures}" if tracked else ""
+            runs[v].append((stereo, times))
+            if rep == 0:
+                accuracy[v] = (surface_metrics(P, frames, sc, box), ate, extra)
+    print(f"per-frame medians in ms over {len(frames)} frames, median of {args.repeat} run(s); "
+          f"total = stereo + the whole replay call of each frame (the stages and the rest)")
+    print(f"{'variant':24s} {'stereo':>6s} {'filter':>6s} {'track':>6s} {'integr':>6s} "
+          f"{'raycst':>6s} | {'total':>6s} {'p95':>6s} | surface error mean, p95 (mm), "
+          f"completeness, ATE (mm)")
+    for v in variants:
+        name, tracked = v
+        per_run = []
+        for stereo, times in runs[v]:
+            total = [s_ + t["wall"] for s_, t in zip(stereo, times)]
+            per_run.append([np.median(stereo)] + [np.median([t[k] for t in times]) for k in STAGES]
+                           + [np.median(total), np.percentile(total, 95)])
+        m = np.median(np.array(per_run), axis=0)
+        (err, p95, comp), ate, extra = accuracy[v]
         label = f"{name} ({'ICP poses' if tracked else 'true poses'})"
-        rows.append(label)
-        print(f"{label:24s} per frame {np.median(times):6.1f} ms median, {np.percentile(times, 95):6.1f} "
-              f"p95 | surface error {1e3 * err:5.2f} mm mean, {1e3 * p95:5.2f} p95, completeness "
-              f"{100 * comp:5.1f} % | ATE {1e3 * ate:6.1f} mm{extra}")
+        print(f"{label:24s} " + " ".join(f"{x:6.1f}" for x in m[:5]) + f" | {m[5]:6.1f} {m[6]:6.1f} | "
+              f"{1e3 * err:5.2f} {1e3 * p95:5.2f}, {100 * comp:5.1f} %, {1e3 * ate:5.1f}{extra}")
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
 
 

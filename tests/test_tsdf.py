@@ -81,6 +81,54 @@ def test_fusion_of_a_plane_is_the_truncated_projective_distance_and_averages():
     assert np.allclose(vol.weight[both], W1[both] + 3.0)
 
 
+def test_fusion_covers_the_band_and_keeps_depth_edges():
+    # Every voxel within the band D - mu .. D + mu of a fronto-parallel plane, seen inside the
+    # image, is fused: the candidate blocks (every 4th pixel's ray) miss none of them.
+    X = np.eye(4)
+    vol = tsdf.TsdfVolume([-0.3, -0.3, 0.8], [0.3, 0.3, 1.2], 0.01, 0.03)
+    vol.integrate(plane_depth(INTR, 1.0), INTR, X)
+    nz, ny, nx = vol.tsdf.shape
+    iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    p = vol.origin + 0.01 * np.stack([ix, iy, iz], -1)
+    u = INTR.fx * p[..., 0] / p[..., 2] + INTR.cx
+    v = INTR.fy * p[..., 1] / p[..., 2] + INTR.cy
+    seen = (u >= 0) & (v >= 0) & (u < INTR.width - 1) & (v < INTR.height - 1)
+    band = seen & (np.abs(p[..., 2] - 1.0) < 0.03 - 1e-6)
+    assert band.sum() > 5000 and np.isfinite(vol.tsdf[band]).all()
+    # A step from 1.0 m (left half) to 1.1 m: no voxel takes a blend of the two depths (the
+    # nearest pixel's depth at the edge), so F stays that of one of the two planes.
+    D = plane_depth(INTR, 1.0)
+    D[:, INTR.width // 2:] = 1.1
+    vol = tsdf.TsdfVolume([-0.3, -0.3, 0.8], [0.3, 0.3, 1.2], 0.01, 0.03)
+    vol.integrate(D, INTR, X)
+    k = np.argwhere(np.isfinite(vol.tsdf))
+    z = vol.origin[2] + 0.01 * k[:, 0]
+    F = vol.tsdf[tuple(k.T)]
+    off = np.minimum(np.abs(F - np.clip((1.0 - z) / 0.03, -1, 1)),
+                     np.abs(F - np.clip((1.1 - z) / 0.03, -1, 1)))
+    assert off.max() < 1e-5
+
+
+def test_depth_pyramid_is_the_block_mean_within_three_sigma():
+    d = np.array([[1.00, 1.02, np.nan, 2.0],
+                  [1.50, np.nan, 2.2, 2.08],
+                  [np.nan, np.nan, 3.0, 3.0],
+                  [np.nan, np.nan, 3.0, 3.2]], np.float32)
+    h = tsdf.downsample_depth(d, sigma_depth=0.03)  # within 9 cm of the first known pixel
+    assert h[0, 0] == pytest.approx(1.01) and h[0, 1] == pytest.approx(2.04)
+    assert np.isnan(h[1, 0]) and h[1, 1] == pytest.approx(3.0)
+    assert tsdf.downsample_depth(d, sigma_depth=np.inf)[0, 0] == pytest.approx(3.52 / 3)
+    # Holes take the coarser levels' means (ray seeds only): a hole of 6x6 pixels in a ramp
+    # gets the mean of the known pixels of the block around it, the known pixels stay.
+    ramp = np.tile(np.linspace(1.0, 2.0, 16, dtype=np.float32), (16, 1))
+    holed = ramp.copy()
+    holed[4:10, 4:10] = np.nan
+    filled = tsdf.fill_holes(holed)
+    assert np.array_equal(filled[~np.isnan(holed)], ramp[~np.isnan(holed)])
+    assert np.isfinite(filled).all()
+    assert np.abs(filled - ramp).max() < 4.5 / 15  # within half the 8-px block of the level
+
+
 def test_raycast_of_a_fused_plane_and_sphere():
     # Floor seen from 1 m above at 60 deg pitch: depth of the plane z = 0 in closed form.
     X = look_down(1.0, 0.0, 60.0)
@@ -168,6 +216,51 @@ def test_icp_recovers_a_known_rigid_motion():
     assert res.X_WC[2, 3] == pytest.approx(X_WC[2, 3], abs=1e-3)
     assert np.linalg.norm(res.X_WC[:2, 3] - X_WM[:2, 3]) < 8e-3
     assert np.allclose(res.X_WC[:3, :3], X_WM[:3, :3], atol=2e-3)
+
+
+def test_icp_sums_are_the_normal_equations_of_the_projective_pairs():
+    # One pass of the compiled association and accumulation gives the normal equations of
+    # eq. 6.5-6.6 (and, with the normal-space weights, the weighted ones) over the projective
+    # pairs, here formed in float64 from a pose 2 cm and 1 deg off the model's.
+    intr = st.Intrinsics.from_fov(320, 240, math.radians(45.0))
+    X_WM = look_down(1.4, 0.0, 40.0)
+    X_WC = icp.se3_exp([0.01, -0.01, 0.005, 0.02, -0.01, 0.005]) @ X_WM
+    maps, _ = _maps(scenes.render_depth(_box_scene(), intr, X_WM), intr, levels=1)
+    V, N = maps[0]
+    mV = (V @ X_WM[:3, :3].T + X_WM[:3, 3]).astype(np.float32)
+    mN = (N @ X_WM[:3, :3].T).astype(np.float32)
+    src, _ = _maps(scenes.render_depth(_box_scene(), intr, X_WC), intr, levels=1)
+    known = np.isfinite(src[0][0][..., 0]) & np.isfinite(src[0][1][..., 0])
+    V_C = np.ascontiguousarray(src[0][0][known].T)
+    N_C = np.ascontiguousarray(src[0][1][known].T)
+    max_d, max_a = 0.1, math.radians(20)
+    M, count = icp._associate_accumulate(V_C, N_C, X_WC, np.linalg.inv(X_WM), intr.fx, intr.fy,
+                                         intr.cx, intr.cy, mV, mN, max_d ** 2, math.cos(max_a))
+    # The pairs: p_W = X_WC V_C projected into the model camera, its nearest pixel's q, n.
+    p = X_WC[:3, :3] @ V_C + X_WC[:3, 3:]
+    n_W = X_WC[:3, :3] @ N_C
+    p_M = np.linalg.inv(X_WM)[:3] @ np.vstack([p, np.ones(p.shape[1])])
+    u = np.rint(intr.fx * p_M[0] / p_M[2] + intr.cx)
+    v = np.rint(intr.fy * p_M[1] / p_M[2] + intr.cy)
+    ok = (p_M[2] > 0) & (u >= 0) & (v >= 0) & (u < intr.width) & (v < intr.height)
+    q = np.full_like(p, np.nan)
+    n = np.full_like(p, np.nan)
+    q[:, ok] = mV[v[ok].astype(int), u[ok].astype(int)].T
+    n[:, ok] = mN[v[ok].astype(int), u[ok].astype(int)].T
+    with np.errstate(invalid="ignore"):
+        good = (np.sum((p - q) ** 2, 0) <= max_d ** 2) & (np.sum(n_W * n, 0) >= math.cos(max_a))
+    p, q, n = p[:, good], q[:, good], n[:, good]
+    assert count.sum() == p.shape[1] > 10000 and count.min() > 0
+    assert abs(count.sum() - icp.associate(V_C, N_C, X_WC, mV, mN, X_WM, intr, max_d,
+                                           max_a)[0].shape[1]) < 1e-3 * count.sum()
+    J = np.vstack([np.cross(p.T, n.T).T, n])
+    r = np.sum((q - p) * n, 0)
+    for w, wk in ((np.ones(p.shape[1]), np.ones(3)),
+                  (icp.normal_space_weights(n), icp.class_weights(count))):
+        S = np.tensordot(wk, M, axes=1)
+        assert np.allclose(S[:6, :6], (J * w) @ J.T, rtol=1e-9)
+        assert np.allclose(S[:6, 6], (J * w) @ r, rtol=1e-9, atol=1e-12)
+    assert M[:, 6, 6].sum() == pytest.approx(r @ r, rel=1e-9)
 
 
 def test_icp_rejects_a_diverging_alignment():

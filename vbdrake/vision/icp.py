@@ -5,6 +5,10 @@ surface prediction (vertex and normal maps in world W, raycast from the previous
 iteration linearizes the rotation (small angles x = (beta, gamma, alpha, t_x, t_y, t_z),
 eq. 6.4), builds the 6x6 normal equations of the point-to-plane energy (eq. 6.5-6.6) and
 applies the increment on the left: X_WC <- exp(x) X_WC. Coarse to fine over 3 levels.
+
+:func:`associate` and :func:`point_to_plane_system` are the two steps in numpy;
+:func:`icp_frame_to_model` runs both in one compiled pass per iteration (numba), which forms
+the same pairs and sums them in float64 without building them.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
+import numba as nb
 import numpy as np
 
 from vbdrake.vision.stereo import Intrinsics
@@ -62,10 +67,16 @@ def normal_space_weights(n: np.ndarray) -> np.ndarray:
     the boxes' sides that fix the translation along the floor. Mean weight 1. Off by default
     (``balance``): on the recorded floor walk it left the ATE unchanged (8.1 mm both)."""
     axis = np.argmax(np.abs(n), axis=0)
-    count = np.bincount(axis, minlength=3).astype(np.float64)
+    return class_weights(np.bincount(axis, minlength=3))[axis]
+
+
+def class_weights(count) -> np.ndarray:
+    """The weight of a point of each normal class (:func:`normal_space_weights`) given the
+    number of points per class (3,): min(1, n / (3 n_k)), scaled to a mean weight of 1."""
+    count = np.asarray(count, np.float64)
     share = np.where(count > 0, count.sum() / (3 * np.maximum(count, 1)), 0.0)
-    w = np.minimum(share, 1.0)[axis]
-    return w * (len(w) / w.sum())
+    w = np.minimum(share, 1.0)
+    return w * (count.sum() / max(float(w @ count), 1e-300))
 
 
 def solve_increment(A: np.ndarray, b: np.ndarray, damping: float = 1e-6) -> np.ndarray:
@@ -88,6 +99,64 @@ def downsample_maps(V: np.ndarray, N: np.ndarray):
     with np.errstate(invalid="ignore", divide="ignore"):
         N2 = N2 / np.linalg.norm(N2, axis=2, keepdims=True)
     return V2.astype(np.float32), N2.astype(np.float32)
+
+
+@nb.njit(cache=True, nogil=True)
+def _associate_accumulate(V_C, N_C, X_WC, X_MW, fx, fy, cx, cy, model_V, model_N,
+                          max_distance2, min_cos):
+    """:func:`associate` and the sums of :func:`point_to_plane_system` in one pass, without
+    forming the pairs: per class of the pairs' normals (the axis of their largest component,
+    for :func:`normal_space_weights`), the 7x7 sum of v v^T with v = [J_i, r_i] (its 6x6
+    block is A, its last column b, its corner the sum of r^2) and the number of pairs."""
+    h, w = model_V.shape[0], model_V.shape[1]
+    M = np.zeros((3, 7, 7))
+    count = np.zeros(3, np.int64)
+    v = np.empty(7)
+    for i in range(V_C.shape[1]):
+        x, y, z = V_C[0, i], V_C[1, i], V_C[2, i]
+        px = X_WC[0, 0] * x + X_WC[0, 1] * y + X_WC[0, 2] * z + X_WC[0, 3]
+        py = X_WC[1, 0] * x + X_WC[1, 1] * y + X_WC[1, 2] * z + X_WC[1, 3]
+        pz = X_WC[2, 0] * x + X_WC[2, 1] * y + X_WC[2, 2] * z + X_WC[2, 3]
+        mz = X_MW[2, 0] * px + X_MW[2, 1] * py + X_MW[2, 2] * pz + X_MW[2, 3]
+        if not (mz > 0.0):
+            continue
+        mx = X_MW[0, 0] * px + X_MW[0, 1] * py + X_MW[0, 2] * pz + X_MW[0, 3]
+        my = X_MW[1, 0] * px + X_MW[1, 1] * py + X_MW[1, 2] * pz + X_MW[1, 3]
+        u = np.rint(fx * mx / mz + cx)
+        r = np.rint(fy * my / mz + cy)
+        if not (u >= 0 and r >= 0 and u < w and r < h):  # the nearest model pixel
+            continue
+        c, rr = int(u), int(r)
+        qx, qy, qz = model_V[rr, c, 0], model_V[rr, c, 1], model_V[rr, c, 2]
+        dx, dy, dz = px - qx, py - qy, pz - qz
+        if not (dx * dx + dy * dy + dz * dz <= max_distance2):  # NaN (unknown) fails too
+            continue
+        a, b, e = N_C[0, i], N_C[1, i], N_C[2, i]
+        nx = X_WC[0, 0] * a + X_WC[0, 1] * b + X_WC[0, 2] * e
+        ny = X_WC[1, 0] * a + X_WC[1, 1] * b + X_WC[1, 2] * e
+        nz = X_WC[2, 0] * a + X_WC[2, 1] * b + X_WC[2, 2] * e
+        mx, my, mz = model_N[rr, c, 0], model_N[rr, c, 1], model_N[rr, c, 2]
+        if not (nx * mx + ny * my + nz * mz >= min_cos):
+            continue
+        v[0] = py * mz - pz * my
+        v[1] = pz * mx - px * mz
+        v[2] = px * my - py * mx
+        v[3], v[4], v[5] = mx, my, mz
+        v[6] = -(dx * mx + dy * my + dz * mz)
+        k = 0
+        if abs(my) > abs(mx):
+            k = 1
+        if abs(mz) > max(abs(mx), abs(my)):
+            k = 2
+        count[k] += 1
+        for j in range(7):
+            for l in range(j, 7):
+                M[k, j, l] += v[j] * v[l]
+    for k in range(3):
+        for j in range(7):
+            for l in range(j):
+                M[k, j, l] = M[k, l, j]
+    return M, count
 
 
 @dc.dataclass
@@ -164,6 +233,7 @@ def icp_frame_to_model(source: list[tuple[np.ndarray, np.ndarray]],
     ``max_rms``, the estimate moves more than ``max_translation`` / ``max_rotation`` from
     X_WC_init, or anything is not finite."""
     X = X_WC_init.copy()
+    X_MW = np.linalg.inv(X_WM)
     pairs, rms, total, cond = [], math.nan, 0, math.nan
     levels = len(source)
     for li, iters in zip(range(levels - 1, -1, -1), iterations):
@@ -171,20 +241,24 @@ def icp_frame_to_model(source: list[tuple[np.ndarray, np.ndarray]],
         known = np.isfinite(V[..., 0]) & np.isfinite(N[..., 0])
         V_C = np.ascontiguousarray(V[known].T, np.float32)
         N_C = np.ascontiguousarray(N[known].T, np.float32)
-        mV, mN = model[li]
+        mV, mN = (np.ascontiguousarray(m, np.float32) for m in model[li])
+        k = intrinsics[li]
         n_pairs = 0
         for _ in range(iters):
-            p, q, n = associate(V_C, N_C, X, mV, mN, X_WM, intrinsics[li], max_distance, max_angle)
-            n_pairs = p.shape[1]
+            M, count = _associate_accumulate(V_C, N_C, X, X_MW, k.fx, k.fy, k.cx, k.cy, mV, mN,
+                                             max_distance ** 2, math.cos(max_angle))
+            n_pairs = int(count.sum())
             if n_pairs < min_pairs:
                 return IcpResult(X_WC_init, False, f"too few correspondences ({n_pairs}) at "
                                  f"level {li}", pairs + [n_pairs], math.nan, total, cond)
-            A, b, r = point_to_plane_system(p, q, n, normal_space_weights(n) if balance else None)
+            wk = class_weights(count) if balance else np.ones(3)
+            S = np.tensordot(wk, M, axes=1)
+            A, b = S[:6, :6], S[:6, 6]
+            rms = math.sqrt(M[:, 6, 6].sum() / n_pairs)
             x = solve_increment(A, b)
             ev = np.linalg.eigvalsh(A)
             cond = float(ev[-1] / max(ev[0], 1e-300))
             X = se3_exp(x) @ X
-            rms = float(np.sqrt(np.mean(r * r)))
             total += 1
             if not np.all(np.isfinite(X)):
                 return IcpResult(X_WC_init, False, "non-finite pose", pairs + [n_pairs], rms,

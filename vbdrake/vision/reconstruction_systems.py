@@ -167,9 +167,7 @@ class StereoDepth(LeafSystem):
             gl = st.degrade(gl, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
             gr = st.degrade(gr, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
         t0 = time.perf_counter()
-        disp = st.compute_disparity(self._matcher, gl, gr, cfg.min_disparity)
-        depth = st.depth_from_disparity(disp, self._intr.fx, cfg.baseline, cfg.max_depth)
-        depth = st.remove_depth_edges(depth, cfg.depth_edge_jump)
+        disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx)
         self.stereo_ms.append(1e3 * (time.perf_counter() - t0))
         return StereoFrame(math.nan, disp, depth, gl, gr)
 

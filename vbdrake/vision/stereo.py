@@ -184,6 +184,15 @@ def remove_depth_edges(depth: np.ndarray, jump: float = 0.03) -> np.ndarray:
     return out
 
 
+def depth_from_pair(matcher, left: np.ndarray, right: np.ndarray, cfg: ReconstructionConfig,
+                    fx: float) -> tuple[np.ndarray, np.ndarray]:
+    """The stereo stage of one rectified grey pair: (disparity (px), depth (m)), NaN unknown,
+    beyond ``cfg.max_depth`` and at depth edges dropped (:class:`StereoDepth`'s output)."""
+    disp = compute_disparity(matcher, left, right, cfg.min_disparity)
+    depth = depth_from_disparity(disp, fx, cfg.baseline, cfg.max_depth)
+    return disp, remove_depth_edges(depth, cfg.depth_edge_jump)
+
+
 def bad_pixel_rate(disparity: np.ndarray, depth_true: np.ndarray, fx: float, baseline: float,
                    threshold: float = 1.0, max_depth: float = math.inf) -> tuple[float, float]:
     """(fraction of the matched pixels more than ``threshold`` px off the true disparity

@@ -1,4 +1,6 @@
-"""KinectFusion's maps and volume (thesis ch. 6.2, Newcombe et al. 2011), in numpy.
+"""KinectFusion's maps and volume (thesis ch. 6.2, Newcombe et al. 2011), in numpy, with the
+per-pixel, per-voxel and per-ray loops compiled by numba (cached on disk; benchmarks/README.md
+has the measurements that chose it over numpy and OpenCV primitives).
 
 Depth maps are camera z-depth in metres (float32, NaN where unknown). Vertex and normal maps
 are (H, W, 3) float32 arrays, NaN where unknown. Frames: W world, C camera (Drake's
@@ -20,6 +22,7 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
+import numba as nb
 import numpy as np
 
 from vbdrake.vision.stereo import Intrinsics
@@ -52,54 +55,67 @@ def normal_map(V: np.ndarray) -> np.ndarray:
     """Unit normals from the neighbours of each pixel (cross product of the central
     differences along the row and the column), facing the camera; NaN where a neighbour is
     unknown or at a depth edge (a neighbour more than 10 % of the depth away in z)."""
-    N = np.full_like(V, np.nan)
-    c = V[1:-1, 1:-1]
-    dx = V[1:-1, 2:] - V[1:-1, :-2]
-    dy = V[2:, 1:-1] - V[:-2, 1:-1]
-    ax, ay, az = dy[..., 0], dy[..., 1], dy[..., 2]
-    bx, by, bz = dx[..., 0], dx[..., 1], dx[..., 2]
-    nx = ay * bz - az * by
-    ny = az * bx - ax * bz
-    nz = ax * by - ay * bx
-    with np.errstate(invalid="ignore", divide="ignore"):
-        inv = 1.0 / np.sqrt(nx * nx + ny * ny + nz * nz)
-        # face the camera (n . V < 0) and drop depth edges
-        facing = nx * c[..., 0] + ny * c[..., 1] + nz * c[..., 2]
-        inv = np.where(facing > 0, -inv, inv)
-        z = c[..., 2]
-        edge = (np.abs(bz) > 0.1 * z) | (np.abs(az) > 0.1 * z)
-    inv[edge] = np.nan
-    N[1:-1, 1:-1, 0] = nx * inv
-    N[1:-1, 1:-1, 1] = ny * inv
-    N[1:-1, 1:-1, 2] = nz * inv
+    return _normal_map(np.ascontiguousarray(V, np.float32))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _normal_map(V):
+    H, W = V.shape[0], V.shape[1]
+    N = np.full((H, W, 3), np.nan, np.float32)
+    for i in range(1, H - 1):
+        for j in range(1, W - 1):
+            bx = V[i, j + 1, 0] - V[i, j - 1, 0]  # along the row
+            by = V[i, j + 1, 1] - V[i, j - 1, 1]
+            bz = V[i, j + 1, 2] - V[i, j - 1, 2]
+            ax = V[i + 1, j, 0] - V[i - 1, j, 0]  # along the column
+            ay = V[i + 1, j, 1] - V[i - 1, j, 1]
+            az = V[i + 1, j, 2] - V[i - 1, j, 2]
+            z = V[i, j, 2]
+            if abs(bz) > 0.1 * z or abs(az) > 0.1 * z:  # a depth edge
+                continue
+            nx = ay * bz - az * by
+            ny = az * bx - ax * bz
+            nz = ax * by - ay * bx
+            inv = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+            if nx * V[i, j, 0] + ny * V[i, j, 1] + nz * z > 0:  # face the camera: n . V < 0
+                inv = -inv
+            N[i, j, 0], N[i, j, 1], N[i, j, 2] = nx * inv, ny * inv, nz * inv
     return N
 
 
 def incidence_weight(V: np.ndarray, N: np.ndarray) -> np.ndarray:
     """The fusion weight W_D = cos(theta) / D of 6.2.2: theta between the pixel's ray and
     the surface normal, D the depth (1/m); NaN where unknown."""
-    rng = np.linalg.norm(V, axis=2)
+    x, y, z = V[..., 0], V[..., 1], V[..., 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        cos = -np.sum(N * V, axis=2) / rng
-        return (cos / V[..., 2]).astype(np.float32)
+        cos = -(N[..., 0] * x + N[..., 1] * y + N[..., 2] * z) / np.sqrt(x * x + y * y + z * z)
+        return (cos / z).astype(np.float32)
 
 
 def downsample_depth(depth: np.ndarray, sigma_depth: float = 0.03) -> np.ndarray:
     """Half resolution: each 2x2 block's mean over its pixels within 3 sigma of the block's
     first known pixel (KinFu's pyrDown keeps depth edges sharp); NaN if none."""
-    h, w = depth.shape[0] // 2 * 2, depth.shape[1] // 2 * 2
-    b = depth[:h, :w].reshape(h // 2, 2, w // 2, 2).transpose(0, 2, 1, 3).reshape(h // 2, w // 2, 4)
-    ref = b[..., 0].copy()
-    for k in (1, 2, 3):
-        m = np.isnan(ref)
-        ref[m] = b[..., k][m]
-    with np.errstate(invalid="ignore"):
-        keep = np.abs(b - ref[..., None]) <= 3 * sigma_depth
-    s = np.where(keep, b, 0.0).sum(axis=2)
-    c = keep.sum(axis=2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = (s / c).astype(np.float32)
-    out[c == 0] = np.nan
+    return _downsample_depth(np.ascontiguousarray(depth, np.float32), 3.0 * sigma_depth)
+
+
+@nb.njit(cache=True, nogil=True)
+def _downsample_depth(depth, limit):
+    h, w = depth.shape[0] // 2, depth.shape[1] // 2
+    out = np.empty((h, w), np.float32)
+    for i in range(h):
+        for j in range(w):
+            b = (depth[2 * i, 2 * j], depth[2 * i, 2 * j + 1], depth[2 * i + 1, 2 * j],
+                 depth[2 * i + 1, 2 * j + 1])
+            ref = math.nan
+            for x in b:
+                if math.isnan(ref):
+                    ref = x
+            s, n = 0.0, 0
+            for x in b:
+                if abs(x - ref) <= limit:  # NaN fails
+                    s += x
+                    n += 1
+            out[i, j] = s / n if n else math.nan
     return out
 
 
@@ -157,6 +173,186 @@ def sample_image(depth: np.ndarray, u: np.ndarray, v: np.ndarray, weights=None,
 
 
 # ----------------------------------------------------------------------------------------
+# Compiled loops (numba, cached on disk): one pass per voxel or per ray, no temporaries
+# ----------------------------------------------------------------------------------------
+@nb.njit(cache=True, nogil=True)
+def _trilinear(F, nx, ny, nz, x, y, z):
+    """F (flat, [iz, iy, ix]) at voxel coordinates (x, y, z); NaN outside the volume or
+    next to an unobserved voxel."""
+    if not (x >= 0.0 and y >= 0.0 and z >= 0.0):  # NaN fails too
+        return math.nan
+    i, j, k = int(x), int(y), int(z)
+    if i >= nx - 1 or j >= ny - 1 or k >= nz - 1:
+        return math.nan
+    fx, fy, fz = x - i, y - j, z - k
+    sy, sz = nx, nx * ny
+    b = (k * ny + j) * nx + i
+    c0, c1, c2, c3 = F[b], F[b + 1], F[b + sy], F[b + sy + 1]
+    c4, c5, c6, c7 = F[b + sz], F[b + sz + 1], F[b + sz + sy], F[b + sz + sy + 1]
+    a0 = c0 + fx * (c1 - c0)
+    a1 = c2 + fx * (c3 - c2)
+    a2 = c4 + fx * (c5 - c4)
+    a3 = c6 + fx * (c7 - c6)
+    b0 = a0 + fy * (a1 - a0)
+    b1 = a2 + fy * (a3 - a2)
+    return b0 + fz * (b1 - b0)
+
+
+@nb.njit(cache=True, nogil=True)
+def _mark_blocks(depth, stride, fx, fy, cx, cy, R, o, nbx, nby, nbz, lo, hi, stamp, tag):
+    """The keys of the blocks that the band [D - lo, D + hi] (z-depth) of every
+    ``stride``-th pixel's ray meets, sampled half a block apart, each once (``stamp``
+    holds ``tag`` for the blocks already listed). R: R_WC in blocks per metre; o: the
+    camera centre in block coordinates (offset by half a voxel)."""
+    H, W = depth.shape
+    out = np.empty(64, np.int64)
+    n = 0
+    for r in range(0, H, stride):
+        ry = (r - cy) / fy
+        for c in range(0, W, stride):
+            z = depth[r, c]
+            if not (z > 0.0):
+                continue
+            rx = (c - cx) / fx
+            d0 = R[0, 0] * rx + R[0, 1] * ry + R[0, 2]
+            d1 = R[1, 0] * rx + R[1, 1] * ry + R[1, 2]
+            d2 = R[2, 0] * rx + R[2, 1] * ry + R[2, 2]
+            dt = 0.5 / math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            t = z - lo
+            t_end = z + hi
+            while True:
+                bx = int(math.floor(o[0] + t * d0))
+                by = int(math.floor(o[1] + t * d1))
+                bz = int(math.floor(o[2] + t * d2))
+                if 0 <= bx < nbx and 0 <= by < nby and 0 <= bz < nbz:
+                    key = (bz * nby + by) * nbx + bx
+                    if stamp[key] != tag:
+                        stamp[key] = tag
+                        if n == len(out):
+                            grown = np.empty(2 * n, np.int64)
+                            grown[:n] = out
+                            out = grown
+                        out[n] = key
+                        n += 1
+                if t >= t_end:
+                    break
+                t = min(t + dt, t_end)
+    return out[:n]
+
+
+@nb.njit(cache=True, nogil=True)
+def _fuse_blocks(F, Wt, blocks, B, nx, ny, A, c0, fx, fy, cx, cy, depth, weights, has_weights,
+                 mu, max_weight, edge):
+    """The running average of :meth:`TsdfVolume.integrate` over the voxels of ``blocks``
+    ((n, 3) block coordinates); A = voxel_size R_CW, c0 = R_CW (origin - p_WC). Returns the
+    number of voxels updated."""
+    H, W = depth.shape
+    wh, ww = weights.shape
+    s = ww / W
+    count = 0
+    for bi in range(blocks.shape[0]):
+        x0, y0, z0 = blocks[bi, 0] * B, blocks[bi, 1] * B, blocks[bi, 2] * B
+        for iz in range(z0, z0 + B):
+            for iy in range(y0, y0 + B):
+                px0 = A[0, 1] * iy + A[0, 2] * iz + c0[0]
+                py0 = A[1, 1] * iy + A[1, 2] * iz + c0[1]
+                pz0 = A[2, 1] * iy + A[2, 2] * iz + c0[2]
+                row = (iz * ny + iy) * nx
+                for ix in range(x0, x0 + B):
+                    z = A[2, 0] * ix + pz0
+                    if not (z > 0.05):
+                        continue
+                    u = fx * (A[0, 0] * ix + px0) / z + cx
+                    v = fy * (A[1, 0] * ix + py0) / z + cy
+                    if not (u >= 0.0 and v >= 0.0 and u < W - 1 and v < H - 1):
+                        continue  # the bilinear sample needs its four pixels
+                    u0, v0 = int(u), int(v)
+                    a, b = u - u0, v - v0
+                    d00, d01 = depth[v0, u0], depth[v0, u0 + 1]
+                    d10, d11 = depth[v0 + 1, u0], depth[v0 + 1, u0 + 1]
+                    lin = (1 - b) * ((1 - a) * d00 + a * d01) + b * ((1 - a) * d10 + a * d11)
+                    if not math.isfinite(lin):
+                        continue
+                    ur, vr = int(u + 0.5), int(v + 0.5)
+                    near = depth[vr, ur]
+                    D = lin if abs(lin - near) <= edge else near
+                    eta = D - z
+                    if not (eta >= -mu):
+                        continue
+                    w = 1.0
+                    if has_weights:
+                        w = weights[min(int((v + 0.5) * s), wh - 1), min(int((u + 0.5) * s), ww - 1)]
+                        if not (w > 0.0):
+                            continue
+                    f = min(1.0, eta / mu)
+                    k = row + ix
+                    W0 = Wt[k]
+                    F0 = F[k]
+                    if math.isnan(F0):
+                        F0 = 0.0
+                    Wn = W0 + w
+                    F[k] = (W0 * F0 + w * f) / Wn
+                    Wt[k] = min(Wn, max_weight)
+                    count += 1
+    return count
+
+
+@nb.njit(cache=True, nogil=True)
+def _raycast_rays(F, nx, ny, nz, seed, fx, fy, cx, cy, R, o, mu, iterations, h, depth_out):
+    """The march of :meth:`TsdfVolume.raycast` for every pixel (R = R_WC / voxel_size, o the
+    camera centre, in voxel coordinates; ``mu`` in metres): writes t* (NaN if no hit) to
+    ``depth_out`` and returns the hit points (H, W, 3) in voxel coordinates and the
+    gradients there (H, W, 3), NaN where no hit."""
+    H, W = seed.shape
+    P = np.full((H, W, 3), np.nan, np.float32)
+    G = np.full((H, W, 3), np.nan, np.float32)
+    small = 0.05 * mu
+    for r in range(H):
+        ry = (r - cy) / fy
+        for c in range(W):
+            depth_out[r, c] = math.nan
+            rx = (c - cx) / fx
+            d0 = R[0, 0] * rx + R[0, 1] * ry + R[0, 2]
+            d1 = R[1, 0] * rx + R[1, 1] * ry + R[1, 2]
+            d2 = R[2, 0] * rx + R[2, 1] * ry + R[2, 2]
+            t_a = seed[r, c]
+            F_a = _trilinear(F, nx, ny, nz, o[0] + t_a * d0, o[1] + t_a * d1, o[2] + t_a * d2)
+            if math.isnan(F_a):
+                continue
+            t_b, F_b = math.nan, math.nan
+            for _ in range(iterations):
+                step = min(1.0, max(-1.0, F_a)) * mu
+                if abs(step) < small:
+                    step = small if step >= 0 else -small
+                t_n = t_a + step
+                F_n = _trilinear(F, nx, ny, nz, o[0] + t_n * d0, o[1] + t_n * d1, o[2] + t_n * d2)
+                if math.isnan(F_n):
+                    break
+                if np.sign(F_n) != np.sign(F_a):
+                    if step > 0:  # t_a nearer, t_n farther
+                        t_b, F_b = t_n, F_n
+                    else:
+                        t_b, F_b = t_a, F_a
+                        t_a, F_a = t_n, F_n
+                    break
+                t_a, F_a = t_n, F_n
+            if not (F_a > 0 and F_b < 0):  # + (nearer) to - (farther): a visible surface
+                continue
+            t = t_a - (t_b - t_a) * F_a / (F_b - F_a)  # eq. 6.3
+            px, py, pz = o[0] + t * d0, o[1] + t * d1, o[2] + t * d2
+            gx = _trilinear(F, nx, ny, nz, px + h, py, pz) - _trilinear(F, nx, ny, nz, px - h, py, pz)
+            gy = _trilinear(F, nx, ny, nz, px, py + h, pz) - _trilinear(F, nx, ny, nz, px, py - h, pz)
+            gz = _trilinear(F, nx, ny, nz, px, py, pz + h) - _trilinear(F, nx, ny, nz, px, py, pz - h)
+            gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+            if not (gn > 0.0):  # NaN fails too
+                continue
+            depth_out[r, c] = t
+            P[r, c, 0], P[r, c, 1], P[r, c, 2] = px, py, pz
+            G[r, c, 0], G[r, c, 1], G[r, c, 2] = gx / gn, gy / gn, gz / gn
+    return P, G
+
+
+# ----------------------------------------------------------------------------------------
 # The volume: fusion (6.2.2) and surface prediction (6.2.3)
 # ----------------------------------------------------------------------------------------
 @dc.dataclass
@@ -186,6 +382,7 @@ class TsdfVolume:
         self.tsdf = np.full((nz, ny, nx), np.nan, np.float32)
         self.weight = np.zeros((nz, ny, nx), np.float32)
         self._block_stamp = np.zeros((nx // B) * (ny // B) * (nz // B), np.int32)
+        self._block_tag = 0  # the blocks of the current candidate_blocks call hold this tag
 
     @property
     def upper(self) -> np.ndarray:
@@ -197,6 +394,7 @@ class TsdfVolume:
         out.tsdf = self.tsdf.copy()
         out.weight = self.weight.copy()
         out._block_stamp = np.zeros_like(self._block_stamp)
+        out._block_tag = 0
         return out
 
     def voxel_centres(self, flat: np.ndarray) -> np.ndarray:
@@ -209,6 +407,7 @@ class TsdfVolume:
     # -- fusion --------------------------------------------------------------------------
     BLOCK = 4  # voxels per side of the blocks that fusion visits
     NORMAL_SPAN = 1.0  # voxels: the central differences of the raycast normals (eq. 6.2)
+    EDGE = 0.02  # m: fusion samples the nearest pixel where bilinear differs more (sample_image)
 
     def candidate_blocks(self, depth: np.ndarray, intr: Intrinsics, X_WC: np.ndarray,
                          stride: int = 4, carve: float = 1.0) -> np.ndarray:
@@ -216,33 +415,20 @@ class TsdfVolume:
         some ray (every ``stride``-th pixel, sampled half a block apart) meets, each once:
         (n, 3) block coordinates. Fusion visits their voxels only (the rest of the frustum is
         empty space); it stays voxel-centred, each voxel projecting to its own pixel."""
-        d = depth[::stride, ::stride]
-        ok = np.isfinite(d)
-        if not ok.any():
-            return np.zeros((0, 3), np.int64)
-        r = intr.rays()[::stride, ::stride][ok]  # (n, 3), z = 1
-        z = d[ok]
         B = self.BLOCK
         inv = 1.0 / (self.voxel_size * B)
-        dirs = (r @ X_WC[:3, :3].T.astype(np.float32)) * np.float32(inv)  # blocks per unit z
-        o = ((X_WC[:3, 3] - self.origin + 0.5 * self.voxel_size) * inv).astype(np.float32)
-        dt = (0.5 / np.linalg.norm(dirs, axis=1)).astype(np.float32)  # half a block
+        o = (X_WC[:3, 3] - self.origin + 0.5 * self.voxel_size) * inv
+        nb_ = np.array(self.shape) // B
+        self._block_tag += 1
+        if self._block_tag == np.iinfo(np.int32).max:
+            self._block_stamp[:] = 0
+            self._block_tag = 1
         mu = self.truncation
-        n_steps = int(math.ceil((1.0 + carve) * mu / float(dt.min()))) + 1
-        nb = np.array(self.shape) // B
-        keys = []
-        for k in range(n_steps):
-            t = np.minimum(z - carve * mu + k * dt, z + mu)
-            ijk = np.floor(o + t[:, None] * dirs).astype(np.int64)
-            inside = np.all((ijk >= 0) & (ijk < nb), axis=1)
-            ijk = ijk[inside]
-            keys.append((ijk[:, 2] * nb[1] + ijk[:, 1]) * nb[0] + ijk[:, 0])
-        keys = np.concatenate(keys)
-        order = np.arange(len(keys), dtype=np.int32)
-        stamp = self._block_stamp
-        stamp[keys] = order
-        blocks = keys[stamp[keys] == order]
-        return np.column_stack([blocks % nb[0], (blocks // nb[0]) % nb[1], blocks // (nb[0] * nb[1])])
+        keys = _mark_blocks(np.ascontiguousarray(depth, np.float32), int(stride), intr.fx,
+                            intr.fy, intr.cx, intr.cy, X_WC[:3, :3] * inv, o, int(nb_[0]),
+                            int(nb_[1]), int(nb_[2]), carve * mu, mu, self._block_stamp,
+                            self._block_tag)
+        return np.column_stack([keys % nb_[0], (keys // nb_[0]) % nb_[1], keys // (nb_[0] * nb_[1])])
 
     def integrate(self, depth: np.ndarray, intr: Intrinsics, X_WC: np.ndarray,
                   weights: np.ndarray | None = None, blocks: np.ndarray | None = None,
@@ -252,49 +438,25 @@ class TsdfVolume:
         z-depth), F_D = clip(eta / mu, -1, 1) if eta >= -mu (else null), and the weighted
         running average F = (W F + W_D F_D) / (W + W_D), W = W + W_D, with W_D = ``weights``
         at x (cos(theta) / D; 1 if None), W capped at max_weight. D(x) is interpolated
-        bilinearly between the four pixels around x (their nearest one at a depth edge: see
-        :func:`sample_image`). ``weights`` may be at a lower resolution (sampled at x scaled).
-        Returns the number of voxels updated."""
+        bilinearly between the four pixels around x, unknown if one of them is, or is their
+        nearest one's where the two differ by more than EDGE (a depth discontinuity, as
+        :func:`sample_image` but with exact bilinear weights). ``weights`` may be at a lower
+        resolution (sampled at the nearest pixel of x scaled). Only the voxels of
+        :meth:`candidate_blocks` (or ``blocks``) are visited. Returns the number of voxels
+        updated."""
         if blocks is None:
             blocks = self.candidate_blocks(depth, intr, X_WC, carve=carve)
         if len(blocks) == 0:
             return 0
-        B = self.BLOCK
-        nx, ny, nz = self.shape
-        v = self.voxel_size
-        # p_C = R_CW (origin + v ijk - p_WC), separable over block base + offset in block
         R_CW = X_WC[:3, :3].T
         c0 = R_CW @ (self.origin - X_WC[:3, 3])
-        off = np.stack(np.meshgrid(np.arange(B), np.arange(B), np.arange(B), indexing="ij"),
-                       -1).reshape(-1, 3)[:, ::-1]  # (B^3, 3) as (x, y, z), x fastest
-        base = blocks * B
-        Pb = (base @ (v * R_CW).T + c0).astype(np.float32)  # (nb, 3)
-        Po = (off @ (v * R_CW).T).astype(np.float32)  # (B^3, 3)
-        pc = [(Pb[:, k:k + 1] + Po[None, :, k]).ravel() for k in range(3)]
-        flat = ((base[:, 2:3] * ny + base[:, 1:2]) * nx + base[:, 0:1]
-                + ((off[:, 2] * ny + off[:, 1]) * nx + off[:, 0])[None, :]).ravel()
-        zc = pc[2]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            iz = np.where(zc > 0.05, 1.0 / zc, np.nan).astype(np.float32)
-        u = intr.fx * pc[0] * iz + intr.cx
-        vv = intr.fy * pc[1] * iz + intr.cy
-        ok = (u >= -0.5) & (u < intr.width - 0.5) & (vv >= -0.5) & (vv < intr.height - 0.5)
-        flat, u, vv, zc = flat[ok], u[ok], vv[ok], zc[ok]
-        D, w = sample_image(depth, u, vv, weights)
-        eta = D - zc
-        mu = self.truncation
-        with np.errstate(invalid="ignore"):
-            ok = (eta >= -mu) & (w > 0)  # NaN depth or weight fails too
-        flat, eta, w = flat[ok], eta[ok], w[ok]
-        f = np.clip(eta * np.float32(1.0 / mu), -1.0, 1.0)
-        F = self.tsdf.reshape(-1)
-        W = self.weight.reshape(-1)
-        W0 = W[flat]
-        F0 = np.nan_to_num(F[flat], nan=0.0)
-        Wn = W0 + w
-        F[flat] = (W0 * F0 + w * f) / Wn
-        W[flat] = np.minimum(Wn, self.max_weight)
-        return len(flat)
+        has_w = weights is not None
+        w = np.ascontiguousarray(weights, np.float32) if has_w else np.ones((1, 1), np.float32)
+        return int(_fuse_blocks(self.tsdf.reshape(-1), self.weight.reshape(-1),
+                                np.ascontiguousarray(blocks, np.int64), self.BLOCK, self.shape[0],
+                                self.shape[1], self.voxel_size * R_CW, c0, intr.fx, intr.fy,
+                                intr.cx, intr.cy, np.ascontiguousarray(depth, np.float32), w,
+                                has_w, self.truncation, self.max_weight, self.EDGE))
 
     # -- interpolation and raycast -------------------------------------------------------
     def _atlas(self) -> np.ndarray:
@@ -370,59 +532,19 @@ class TsdfVolume:
         F mu, at most mu (F, in units of mu, is the distance to the surface along the
         integrating rays, so a step does not jump over a crossing), until two samples
         bracket a + to - crossing; then t* = t - dt F_t / (F_{t+dt} - F_t) (eq. 6.3), and
-        the normal is nu grad F at t* (eq. 6.2, central differences over one voxel)."""
-        H, W = intr.height, intr.width
-        mu = np.float32(self.truncation)
-        inv = np.float32(1.0 / self.voxel_size)
-        seed = fill_holes(seed_depth.astype(np.float32))
-        rays = intr.rays()
-        R = X_WC[:3, :3].astype(np.float32)
-        o = ((X_WC[:3, 3] - self.origin) * inv).astype(np.float32)  # voxel coordinates
-        d = [(rays[..., 0] * R[k, 0] + rays[..., 1] * R[k, 1] + R[k, 2]) * inv for k in range(3)]
-
-        def F_at(t):
-            return self.interpolate_grid(o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2])
-
-        t_a = seed
-        F_a = F_at(t_a)
-        t_b = np.full_like(t_a, np.nan)
-        F_b = np.full_like(t_a, np.nan)
-        active = np.isfinite(F_a)
-        for _ in range(iterations):
-            if not active.any():
-                break
-            step = np.clip(F_a, -1.0, 1.0) * mu
-            small = np.abs(step) < 0.05 * mu
-            step[small] = np.where(step[small] >= 0, 0.05 * mu, -0.05 * mu)
-            t_n = np.where(active, t_a + step, np.nan)
-            F_n = F_at(t_n)
-            ok = active & np.isfinite(F_n)
-            cross = ok & (np.sign(F_n) != np.sign(F_a))
-            fwd = cross & (step > 0)  # t_a nearer, t_n farther
-            bwd = cross & (step <= 0)
-            t_b[fwd], F_b[fwd] = t_n[fwd], F_n[fwd]
-            t_b[bwd], F_b[bwd] = t_a[bwd], F_a[bwd]
-            t_a[bwd], F_a[bwd] = t_n[bwd], F_n[bwd]
-            move = ok & ~cross
-            t_a[move], F_a[move] = t_n[move], F_n[move]
-            active = move
-        with np.errstate(invalid="ignore"):
-            hit = (F_a > 0) & (F_b < 0)  # + (nearer) to - (farther): a visible surface
-            t_star = np.where(hit, t_a - (t_b - t_a) * F_a / (F_b - F_a), np.nan)  # eq. 6.3
-        px, py, pz = o[0] + t_star * d[0], o[1] + t_star * d[1], o[2] + t_star * d[2]
-        h = self.NORMAL_SPAN
-        g = [self.interpolate_grid(px + h * (k == 0), py + h * (k == 1), pz + h * (k == 2))
-             - self.interpolate_grid(px - h * (k == 0), py - h * (k == 1), pz - h * (k == 2))
-             for k in range(3)]
-        gn = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            N = np.stack([g[0] / gn, g[1] / gn, g[2] / gn], axis=2)  # eq. 6.2
-        ok = hit & np.isfinite(gn) & (gn > 0)
-        t_star[~ok] = np.nan
-        V = np.stack([px, py, pz], axis=2) * np.float32(self.voxel_size) + self.origin.astype(np.float32)
-        V[~ok] = np.nan
-        N[~ok] = np.nan
-        return RaycastResult(t_star, V.astype(np.float32), N.astype(np.float32))
+        the normal is nu grad F at t* (eq. 6.2, central differences over one voxel). F is
+        trilinear with exact weights (:meth:`interpolate`; :meth:`interpolate_grid` rounds
+        them to 1/32 voxel); steps are at least 0.05 mu, ``iterations`` of them at most."""
+        nx, ny, nz = self.shape
+        inv = 1.0 / self.voxel_size
+        seed = fill_holes(np.ascontiguousarray(seed_depth, np.float32))
+        depth = np.empty((intr.height, intr.width), np.float32)
+        P, N = _raycast_rays(self.tsdf.reshape(-1), nx, ny, nz, seed, intr.fx, intr.fy, intr.cx,
+                             intr.cy, X_WC[:3, :3] * inv, (X_WC[:3, 3] - self.origin) * inv,
+                             self.truncation, int(iterations), self.NORMAL_SPAN, depth)
+        V = P * np.float32(self.voxel_size)
+        V += self.origin.astype(np.float32)
+        return RaycastResult(depth, V, N)
 
     # -- outputs -------------------------------------------------------------------------
     def heightmap(self, cell: float, min_weight: float = 0.0, x_range=None, y_range=None):
