@@ -173,3 +173,22 @@ def test_generator_stops_at_the_edge_of_the_known_map():
     for f in st.placed:
         assert ev.foothold(grid, f.x, f.y, f.yaw).safe
     assert max(f.x for f in st.placed) < 1.2 - FOOT.length / 2  # never onto unknown cells
+
+
+def test_landings_on_a_slope_take_its_height_and_tilt():
+    g = HeightGrid.flat((-0.6, 3.5), (-1.0, 1.0), 0.01)
+    X, _ = np.meshgrid(g.x, g.y)
+    slope = 0.05
+    grid = HeightGrid(g.x, g.y, slope * np.maximum(X - 0.6, 0.0))  # flat, then up 5 %
+    st, p, _ = walk_over(grid, 8.0)
+    on_slope = [f for f in st.placed if f.t_land > 0 and f.x - p.foot.length / 2 > 0.65]
+    assert len(on_slope) >= 2 and st.qp_failures == 0
+    for f in on_slope:
+        assert f.z == pytest.approx(slope * (f.x - 0.6), abs=0.006)  # the map's cells: 1 cm
+        assert f.pitch == pytest.approx(-math.atan(slope), abs=0.01)  # toe up
+        assert abs(f.roll) < 0.01
+    r = evaluate(st, p, st.plan_t0)  # the references carry the stance sole's tilt
+    for side in ("left", "right"):
+        last = [f for f in st.placed if f.side == side][-1]
+        if st.swing is None or st.swing.side != side:
+            assert r.tilts[side] == pytest.approx((last.roll, last.pitch))

@@ -90,3 +90,19 @@ def test_without_perception_the_robot_stubs_its_toe_on_the_board_and_falls(runs)
     assert abs(toe - back) < 0.05  # ... its toe on the board's near edge
     assert m["fell"]  # ... and falls
     assert m["landing_height_error_max_m"] >= board.size[2] - 1e-9  # planned flat, landed on it
+
+
+def test_rough_stairs_replay_draws_the_reconstruction_and_the_footsteps(tmp_path):
+    """The Meshcat recording holds the robot, the contact forces, the reconstructed mesh and
+    the landed footsteps (a short run: the first steps, on the floor)."""
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    m = run_scenario(load_scenario("rough-stairs", ["duration=2.5"]), tmp_path, meshcat=meshcat,
+                     progress=False)
+    assert not m["fell"] and m["frames_fused"] >= 10
+    for path in ("/drake/visualizer", "/drake/contact_forces", "/reconstruction/surface",
+                 "/rough/footsteps/00"):
+        assert meshcat.HasPath(path), path
+    assert (tmp_path / "replay.html").stat().st_size > 100_000
+    assert (tmp_path / "surface.ply").exists() and (tmp_path / "heightmap.npz").exists()

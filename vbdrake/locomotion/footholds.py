@@ -321,14 +321,17 @@ class FootholdPlanner:
         return self.rows
 
     # -- heights for the gait ------------------------------------------------------------
-    def landing(self, side: str, pose) -> float:
-        """Ground height at a landing target (the fitted plane at the sole centre); the
-        height of the nearest known cell under the sole when the foothold is not safe."""
+    def landing(self, side: str, pose) -> tuple[float, float, float]:
+        """(z, roll, pitch) of the ground at a landing target: the fitted plane's height at
+        the sole centre and its tilt; with a foothold that is not safe, the highest known
+        cell under the sole, level."""
         x, y, yaw = (float(v) for v in pose)
         if self.grid is None:
-            return 0.0
+            return 0.0, 0.0, 0.0
         fh = self.evaluator.foothold(self.grid, x, y, yaw)
-        z = fh.z
+        z, roll, pitch = fh.z, fh.roll, fh.pitch
+        if not fh.safe:
+            roll = pitch = 0.0
         if not math.isfinite(z):
             local = self.evaluator.local
             c, s = math.cos(yaw), math.sin(yaw)
@@ -336,9 +339,9 @@ class FootholdPlanner:
                                   y + s * local[:, 0] + c * local[:, 1])
             z = float(np.nanmax(h)) if np.any(np.isfinite(h)) else 0.0
         self.landings.append({"side": side, "x": x, "y": y, "yaw": yaw, "z": z,
-                              "safe": fh.safe, "reason": fh.reason, "roll": fh.roll,
-                              "pitch": fh.pitch})
-        return z
+                              "safe": fh.safe, "reason": fh.reason, "roll": roll,
+                              "pitch": pitch})
+        return z, roll, pitch
 
     def swing_apex(self, side: str, start, z_start: float, target) -> float:
         """Fixed at lift-off: above everything the sole passes over from ``start`` to the

@@ -31,6 +31,8 @@ class Footstep:
     t_land: float
     t_lift: float = math.nan
     z: float = 0.0
+    roll: float = 0.0  # the sole's tilt on the ground it landed on (about its x, then y)
+    pitch: float = 0.0
 
 
 @dc.dataclass
@@ -110,6 +112,8 @@ class SwingPlan:
     frozen: bool = False
     z_start: float = 0.0  # ground height at lift-off
     z_land: float = 0.0  # ground height at the landing target
+    tilt_start: tuple = (0.0, 0.0)  # (roll, pitch) of the ground at lift-off and at landing
+    tilt_land: tuple = (0.0, 0.0)
     apex: float | None = None  # sole height to pass at (terrain); None: flat, step_height
     # Over terrain the foot moves forward only between (t_lift + delay, t_land - early): it
     # rises before it moves towards an obstacle and is over its landing before it descends.
@@ -160,6 +164,7 @@ class GeneratorState:
     last_status: str = ""
     user: dict = dc.field(default_factory=dict)  # memory of subclasses (e.g. converged)
     heights: dict = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})  # ground z
+    tilts: dict = dc.field(default_factory=lambda: {"left": (0.0, 0.0), "right": (0.0, 0.0)})
     # The support height the CoM height is relative to (thesis ch. 6: the cart-table model
     # on the support foot): a smooth ramp (z_from, z_to, t_start, duration) begun at each
     # landing towards the new support foot's ground height.
@@ -216,8 +221,8 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     or None to continue the plan. The initial acceleration is the one the ZMP applied now
     implies, c_ddot = (g / c_z)(c - z) (eq. 3.5): the ZMP stays continuous from tick to tick
     and a push shows up where it physically acts, in the CoM position and velocity.
-    ``terrain``: None (flat ground at z = 0) or an object with ``landing(side, pose) -> z``
-    (the ground height at a landing target (x, y, yaw)) and ``swing_apex(side, start, z_start,
+    ``terrain``: None (flat ground at z = 0) or an object with ``landing(side, pose) ->
+    (z, roll, pitch)`` (the ground's height and tilt at a landing target (x, y, yaw)) and ``swing_apex(side, start, z_start,
     target) -> z`` (the height the sole passes at, fixed at lift-off), and ``horizontal_delay`` and
     ``horizontal_early`` (s: the swing's forward motion starts that late and ends that early) (:class:`~vbdrake.locomotion.
     footholds.FootholdPlanner`).
@@ -242,8 +247,10 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
         side = st.swing.side
         st.feet[side] = tuple(float(v) for v in st.swing.target)
         st.heights[side] = float(st.swing.z_land)
+        st.tilts[side] = tuple(float(v) for v in st.swing.tilt_land)
         st.placed.append(Footstep(side, *st.feet[side], t_land=st.swing.t_land,
-                                  z=st.heights[side]))
+                                  z=st.heights[side], roll=st.tilts[side][0],
+                                  pitch=st.tilts[side][1]))
         z_now = support_height(st, t)[0]
         st.support_z = (z_now, st.heights[side], t, p.double_support + p.single_support)
         st.swing = None
@@ -272,7 +279,8 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
         st.swing = SwingPlan(side, t, st.schedule.t_land(c), start, start, t + delay,
                              quintic(start, np.zeros(3), np.zeros(3), start, 1.0),
                              z_start=z0, z_land=z0, apex=apex, horizontal_delay=delay,
-                             horizontal_early=early)
+                             horizontal_early=early, tilt_start=st.tilts[side],
+                             tilt_land=st.tilts[side])
 
     horizon = st.schedule.horizon(t, mpc.n_footsteps)
     sol = mpc.solve(t, cx, cy, th, st.feet, horizon, ref, yaw_target, extras)
@@ -299,10 +307,12 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
             pos, vel, acc = sw.horizontal(t)
             if t <= sw.t_lift + EPS:
                 pos, vel, acc = np.array(sw.start, float), np.zeros(3), np.zeros(3)
-            z_land = sw.z_land if terrain is None else terrain.landing(sw.side, target)
+            z_land, tilt = sw.z_land, sw.tilt_land
+            if terrain is not None:
+                z_land, *tilt = terrain.landing(sw.side, target)
             t0, t1 = sw.window()
             t0 = max(t, t0)
-            st.swing = dc.replace(sw, target=target, t_poly=t0, z_land=z_land,
+            st.swing = dc.replace(sw, target=target, t_poly=t0, z_land=z_land, tilt_land=tuple(tilt),
                                   coef=quintic(pos, vel, acc, np.array(target), t1 - t0))
     return sol
 
@@ -318,6 +328,8 @@ class References:
     phase_duration: float
     feet: dict  # side -> (x, y, z, yaw)
     swing: tuple | None  # (side, pos (4), vel (4), acc (4)) with [x, y, z, yaw]
+    tilts: dict | None = None  # side -> (roll, pitch) of the sole: its ground's, or turning
+    # from the lift-off ground's to the landing ground's over the middle of the swing
 
 
 def evaluate(st: GeneratorState, params: WalkingParameters, t: float) -> References:
@@ -329,11 +341,15 @@ def evaluate(st: GeneratorState, params: WalkingParameters, t: float) -> Referen
     zmp = np.array([cx[0] - h / params.gravity * cx[2], cy[0] - h / params.gravity * cy[2]])
     phase, side, tau, dur = st.schedule.phase_at(t)
     feet = {s: (f[0], f[1], st.heights[s], f[2]) for s, f in st.feet.items()}
+    tilts = dict(st.tilts)
     swing = None
     if st.swing is not None and t < st.swing.t_land + EPS:
         sw = st.swing
         p, v, a, (z, dz, ddz) = sw.evaluate(t, params.step_height)
         feet[sw.side] = (p[0], p[1], z, p[2])
+        if sw.tilt_start != sw.tilt_land:
+            f = smoothstep(((t - sw.t_lift) / (sw.t_land - sw.t_lift) - 0.2) / 0.6)[0]
+            tilts[sw.side] = tuple(a0 + f * (a1 - a0) for a0, a1 in zip(sw.tilt_start, sw.tilt_land))
         swing = (sw.side, np.array([p[0], p[1], z, p[2]]), np.array([v[0], v[1], dz, v[2]]),
                  np.array([a[0], a[1], ddz, a[2]]))
     elif phase == "single":
@@ -342,4 +358,4 @@ def evaluate(st: GeneratorState, params: WalkingParameters, t: float) -> Referen
         other = "right" if side == "left" else "left"
         f = feet[other]
         swing = (other, np.array(f, float), np.zeros(4), np.zeros(4))
-    return References(com, zmp, np.asarray(th, float), phase, side, tau, dur, feet, swing)
+    return References(com, zmp, np.asarray(th, float), phase, side, tau, dur, feet, swing, tilts)

@@ -49,6 +49,7 @@ class WalkingPatternGenerator(LeafSystem):
         - right_foot_pose
         - swing_foot_reference
         - support_foot_pose
+        - foot_tilts
         - footsteps
 
     - ``reference_velocity`` (3): (vx, vy, yaw rate) in the robot frame; all zero stops the
@@ -66,6 +67,9 @@ class WalkingPatternGenerator(LeafSystem):
     - ``support_foot_pose`` (4): x, y, z, yaw of the foot carrying the ZMP: the stance foot in
       single support; in double support the foot that just landed (it carries the next
       single support), or the middle of both feet when standing.
+    - ``foot_tilts`` (4): (roll, pitch) of the left and of the right sole: the tilt of the
+      ground under a foot, turning during a swing to the landing ground's (zero on flat
+      ground and without a height map).
     - ``footsteps``: a :class:`~vbdrake.locomotion.gait.FootstepPlan` (placed and planned
       footsteps, and the swing in progress: lift-off, landing time and target).
 
@@ -106,6 +110,7 @@ class WalkingPatternGenerator(LeafSystem):
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("support_foot_pose", 4, self._calc_support_pose,
                                      prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("foot_tilts", 4, self._calc_tilts, prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort(
             "footsteps", lambda: Value(FootstepPlan([], [])), self._calc_footsteps,
             prerequisites_of_calc={self.all_state_ticket()})
@@ -193,6 +198,10 @@ class WalkingPatternGenerator(LeafSystem):
             return
         side, pos, vel, acc = r.swing
         out.SetFromVector(np.concatenate([[SIDE_CODES[side]], pos, vel, acc]))
+
+    def _calc_tilts(self, context, out):
+        t = self.references(context).tilts
+        out.SetFromVector([*t["left"], *t["right"]])
 
     def _calc_support_pose(self, context, out):
         r = self.references(context)
