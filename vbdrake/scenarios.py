@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -496,43 +496,38 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
     gen_ctx = rd.generator.GetMyContextFromRoot(context)
     state_holder = {}
 
-    last_check = [-1.0]
-
-    def monitor(root_context):
-        # A fall takes longer than 10 ms: check at that rate, not at every plant step.
-        t = root_context.get_time()
-        if t - last_check[0] < 0.01:
-            return EventStatus.Succeeded()
-        last_check[0] = t
+    def fell_now(root_context) -> bool:
         st = rd.generator.generator_state(gen_ctx)
         c = rd.plant.GetOutputPort("com_state").Eval(rd.plant.GetMyContextFromRoot(root_context))
         feet = np.array([f[:2] for f in st.feet.values()])
-        if np.min(np.hypot(*(feet - c[:2]).T)) > scenario.fall_distance:
-            state_holder["fell"] = root_context.get_time()
-            return EventStatus.ReachedTermination(rd.diagram, "the CoM left the feet")
-        return EventStatus.Succeeded()
+        return bool(np.min(np.hypot(*(feet - c[:2]).T)) > scenario.fall_distance)
 
-    simulator.set_monitor(monitor)
     if realtime:
         simulator.set_target_realtime_rate(1.0)
     if meshcat is not None:
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=True)
     simulator.Initialize()
     wall0 = time.perf_counter()
-    chunk = 0.5
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=scenario.duration, unit="sim s", desc=scenario.name or "run",
                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
-    t = 0.0
-    while t < scenario.duration - 1e-9 and "fell" not in state_holder:
-        t_next = min(t + chunk, scenario.duration)
-        status = simulator.AdvanceTo(t_next)
-        if bar is not None:
-            bar.update(context.get_time() - t)
+    # A fall takes longer than 10 ms: the simulation advances in 10 ms pieces and the fall
+    # check runs between them (a Simulator monitor would be a Python call at every step).
+    check = 0.01
+    k, t, shown = 0, 0.0, 0.0
+    while t < scenario.duration - 1e-9:
+        k += 1
+        status = simulator.AdvanceTo(min(k * check, scenario.duration))
         t = context.get_time()
+        if bar is not None and (t - shown >= 0.5 or t >= scenario.duration - 1e-9):
+            bar.update(t - shown)
+            shown = t
+        if fell_now(context):
+            state_holder["fell"] = t
+            break
         if status.reason() == status.ReturnReason.kReachedTerminationCondition:
             break
     if bar is not None:

@@ -9,6 +9,7 @@ Meshcat (robot, contact forces, the walking overlay) when given.
 
 from __future__ import annotations
 
+import bisect
 import math
 from pathlib import Path
 
@@ -33,35 +34,41 @@ from vbdrake.scenarios import BuiltDiagram, _zoh_source, push_schedule, standard
 
 
 class PelvisPush(LeafSystem):
-    """The scenario's pushes as an ExternallyAppliedSpatialForce on the pelvis (world)."""
+    """The scenario's pushes as an ExternallyAppliedSpatialForce on the pelvis (world).
+
+    The schedule is piecewise constant: the force is held in the state, changed by an event
+    at each of its times, and both outputs are the state (the plant reads the force list at
+    every step without a Python call)."""
 
     def __init__(self, plant, scenario):
         super().__init__()
         self._body = plant.GetBodyByName(hm.PELVIS).index()
-        self._times, self._forces = push_schedule(scenario)
-        self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc)
-        self.DeclareVectorOutputPort("force", 2, self._calc_vec)
+        times, self._forces = push_schedule(scenario)
+        self._times = [float(t) for t in times]
+        self._lists = [self._force_list(f) for f in self._forces]
+        self._list_index = self.DeclareAbstractState(Value(self._lists[0]))
+        self._force_index = self.DeclareDiscreteState(np.asarray(self._forces[0], float))
+        once = 1e9  # s: the period of an event that happens once, at its offset
+        for i, t in enumerate(self._times):
+            if t > 0.0:
+                self.DeclarePeriodicUnrestrictedUpdateEvent(
+                    once, t, lambda context, state, i=i: self._switch(i, state))
+        self.DeclareStateOutputPort("spatial_forces", self._list_index)
+        self.DeclareStateOutputPort("force", self._force_index)
 
-    def force_at(self, t: float) -> np.ndarray:
-        i = int(np.searchsorted(self._times, t, side="right")) - 1
-        return self._forces[max(i, 0)]
-
-    def _calc(self, context, out):
-        f = self.force_at(context.get_time())
-        key = (float(f[0]), float(f[1]))
-        if getattr(self, "_cached", (None,))[0] == key:  # unchanged: reuse the force list
-            out.set_value(self._cached[1])
-            return
+    def _force_list(self, f):
         F = ExternallyAppliedSpatialForce()
         F.body_index = self._body
         F.p_BoBq_B = np.zeros(3)
         F.F_Bq_W = SpatialForce(np.zeros(3), np.array([f[0], f[1], 0.0]))
-        self._cached = (key, [F])
-        out.set_value([F])
+        return [F]
 
-    def _calc_vec(self, context, out):
-        out.SetFromVector(self.force_at(context.get_time()))
+    def _switch(self, i, state):
+        state.get_mutable_abstract_state(self._list_index).set_value(self._lists[i])
+        state.get_mutable_discrete_state(self._force_index).SetFromVector(self._forces[i])
+
+    def force_at(self, t: float) -> np.ndarray:
+        return self._forces[max(bisect.bisect_right(self._times, t) - 1, 0)]
 
 
 class SolePoses(LeafSystem):

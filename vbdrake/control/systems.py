@@ -5,13 +5,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from vbdrake.control import humanoid_model as hm
 from vbdrake.control.wbc import FootContact, WbcGains, WbcReferences, WholeBodyQp
 from vbdrake.parameters import FootGeometry
 
 SIDE_OF_CODE = {1.0: "left", 2.0: "right"}
+BOTH = ("left", "right")
 
 
 def sole_contact_points(foot: FootGeometry) -> np.ndarray:
@@ -67,14 +69,16 @@ class WholeBodyController(LeafSystem):
         self._phase_port = self.DeclareVectorInputPort("support_phase", 4)
         self._swing_port = self.DeclareVectorInputPort("swing_foot_reference", 13)
         self._force_port = self.DeclareVectorInputPort("foot_normal_forces", 2)
-        # State: actuation (nu), early-contact flags (2), phase code at the flag (1).
-        self._xd = self.DeclareDiscreteState(np.zeros(nu + 3))
+        # State: actuation (nu); early-contact flags (2) and the phase code at the flag (1).
+        self._u_index = self.DeclareDiscreteState(np.zeros(nu))
+        self._flags_index = self.DeclareDiscreteState(np.zeros(3))
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # Solve once at initialization so the held actuation is right from t = 0.
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclareVectorOutputPort("actuation", nu, self._calc_actuation,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        # The held actuation, copied out by the framework (no Python call per plant step).
+        self.DeclareStateOutputPort("actuation", self._u_index)
         self.nu = nu
+        self._nq = plant.num_positions()
         self.solve_ms: list[float] = []
         self.tick_ms: list[float] = []
         self.failures = 0
@@ -82,43 +86,42 @@ class WholeBodyController(LeafSystem):
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)
-        nq = self.plant.num_positions()
+        nq = self._nq
         q, v = x[:nq], x[nq:]
         phase = self._phase_port.Eval(context)
-        s = context.get_discrete_state(self._xd).get_value().copy()
-        flags, flag_phase = s[self.nu:self.nu + 2], s[self.nu + 2]
+        s = context.get_discrete_state(self._flags_index).get_value().copy()
+        flags, flag_phase = s[0:2], s[2]
         code = float(phase[0])
         if code != flag_phase:
             flags[:] = 0.0
-        stance = ("left", "right") if code == 0.0 else (SIDE_OF_CODE[code],)
+        stance = BOTH if code == 0.0 else (SIDE_OF_CODE[code],)
         swing = {}
         if code != 0.0:
-            sref = self._swing_port.Eval(context)
             side = "right" if code == 1.0 else "left"
             idx = 0 if side == "left" else 1
-            if self._force_port.HasValue(context) and flags[idx] == 0.0:
+            # The measured forces matter only in the second half of the single support,
+            # before the flag is set: evaluated then only.
+            if (flags[idx] == 0.0 and phase[2] > 0 and phase[1] > 0.5 * phase[2]
+                    and self._force_port.HasValue(context)):
                 fn = self._force_port.Eval(context)
-                if fn[idx] > self.early_contact_force and phase[2] > 0 and phase[1] > 0.5 * phase[2]:
+                if fn[idx] > self.early_contact_force:
                     flags[idx] = 1.0
                     self.early_contacts += 1
             if flags[idx] == 1.0:
-                stance = ("left", "right")
+                stance = BOTH
             else:
+                sref = self._swing_port.Eval(context)
                 swing[side] = (sref[1:5], sref[5:9], sref[9:13])
         ref = WbcReferences(np.asarray(self._com_port.Eval(context)),
                             np.asarray(self._yaw_port.Eval(context)), stance, swing)
-        res = self.qp.solve(q, v, ref)
+        res = self.qp.solve(q, v, ref, state=x)
         self.solve_ms.append(res.solve_ms)
         self.tick_ms.append(res.total_ms)
         if not res.success:
             self.failures += 1
-        s[:self.nu] = res.u
-        s[self.nu:self.nu + 2] = flags
-        s[self.nu + 2] = code
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(s)
-
-    def _calc_actuation(self, context, out):
-        out.SetFromVector(context.get_discrete_state(self._xd).get_value()[:self.nu])
+        s[2] = code
+        discrete_state.get_mutable_vector(self._u_index).SetFromVector(res.u)
+        discrete_state.get_mutable_vector(self._flags_index).SetFromVector(s)
 
 
 class CenterOfMassEstimator(LeafSystem):
@@ -145,7 +148,10 @@ class CenterOfMassEstimator(LeafSystem):
 
 class FootForceEstimator(LeafSystem):
     """Normal contact force on each foot (2) and the measured centre of pressure (2), from
-    the plant's contact results (point contacts at the sole corners)."""
+    the plant's contact results (point contacts at the sole corners).
+
+    The three outputs come from one pass over the contact results, kept in a cache entry
+    that Drake recomputes only when the results change."""
 
     def __init__(self, plant):
         super().__init__()
@@ -155,43 +161,53 @@ class FootForceEstimator(LeafSystem):
         self._results_port = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._ground = {plant.world_body().index()}
-        self.DeclareVectorOutputPort("foot_normal_forces", 2, self._calc_forces)
-        self.DeclareVectorOutputPort("cop", 2, self._calc_cop)
-        self.DeclareVectorOutputPort("other_contact", 1, self._calc_other)
+        # [fn_left, fn_right, cop_x, cop_y, other]
+        self._summary = self.DeclareCacheEntry(
+            "foot contact summary",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(5)),
+                          calc=self._calc_summary),
+            {self.input_port_ticket(self._results_port.get_index())})
+        deps = {self._summary.ticket()}
+        self.DeclareVectorOutputPort("foot_normal_forces", 2, self._calc_forces,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("cop", 2, self._calc_cop, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("other_contact", 1, self._calc_other,
+                                     prerequisites_of_calc=deps)
 
-    def _contacts(self, context):
+    def _calc_summary(self, context, value):
         results = self._results_port.Eval(context)
-        out = []
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            a, b = info.bodyA_index(), info.bodyB_index()
-            f = info.contact_force()  # on body B, world
-            if b in self._bodies:
-                out.append((self._bodies[b], f, info.contact_point()))
-            elif a in self._bodies:
-                out.append((self._bodies[a], -f, info.contact_point()))
-        return out
-
-    def _calc_other(self, context, out):
-        """1 when any body but the feet touches anything (a fall), else 0."""
-        results = self._results_port.Eval(context)
+        feet, ground = self._bodies, self._ground
+        fn = [0.0, 0.0]
+        num_x = num_y = den = 0.0
         other = 0.0
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            for b in (info.bodyA_index(), info.bodyB_index()):
-                if b not in self._bodies and b not in self._ground:
-                    other = 1.0
-        out.SetFromVector([other])
+            a, b = info.bodyA_index(), info.bodyB_index()
+            if b in feet:
+                fz = float(info.contact_force()[2])  # on body B
+                k = feet[b]
+            elif a in feet:
+                fz = -float(info.contact_force()[2])
+                k = feet[a]
+            else:
+                k = None
+            if k is not None:
+                p = info.contact_point()
+                fn[k] += fz
+                den += fz
+                num_x += fz * p[0]
+                num_y += fz * p[1]
+            if ((a not in feet and a not in ground) or (b not in feet and b not in ground)):
+                other = 1.0  # any body but the feet touches anything (a fall)
+        cop = (num_x / den, num_y / den) if den > 1e-6 else (math.nan, math.nan)
+        value.set_value(np.array([fn[0], fn[1], cop[0], cop[1], other]))
+
+    def _calc_other(self, context, out):
+        """1 when any body but the feet touches anything (a fall), else 0."""
+        out.SetFromVector(self._summary.Eval(context)[4:5])
 
     def _calc_forces(self, context, out):
-        fn = np.zeros(2)
-        for i, f, _ in self._contacts(context):
-            fn[i] += f[2]
-        out.SetFromVector(fn)
+        out.SetFromVector(self._summary.Eval(context)[0:2])
 
     def _calc_cop(self, context, out):
-        num, den = np.zeros(2), 0.0
-        for _, f, p in self._contacts(context):
-            num += f[2] * p[:2]
-            den += f[2]
-        out.SetFromVector(num / den if den > 1e-6 else np.full(2, math.nan))
+        out.SetFromVector(self._summary.Eval(context)[2:4])

@@ -20,6 +20,7 @@ the total mass are the CoM Jacobian and bias exactly (REFERENCE.md §5): m a_com
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 import time
 
 import daqp
@@ -66,6 +67,33 @@ def yaw_rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+_ZERO3 = np.zeros(3)
+
+
+def _yaw_rotation_error(yaw: float, R: np.ndarray) -> tuple:
+    """rotation_error(yaw_rotation(yaw), R) in scalar arithmetic (3 numbers, world); R as
+    nested sequences, its first three columns read (a 3x4 [R | p] works too)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    (r00, r01, r02, *_), (r10, r11, r12, *_), (r20, r21, r22, *_) = R
+    # E = Rz(yaw) R^T
+    e00 = c * r00 - s * r01
+    e01 = c * r10 - s * r11
+    e02 = c * r20 - s * r21
+    e10 = s * r00 + c * r01
+    e11 = s * r10 + c * r11
+    e12 = s * r20 + c * r21
+    e20, e21, e22 = r02, r12, r22
+    cos_a = 0.5 * (e00 + e11 + e22 - 1.0)
+    wx, wy, wz = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+    sn = math.sqrt(wx * wx + wy * wy + wz * wz)
+    angle = math.atan2(sn, cos_a)
+    sa = math.sin(angle)
+    if sa > 1e-9:
+        k = angle / sa
+        return wx * k, wy * k, wz * k
+    return wx, wy, wz
+
+
 @dc.dataclass
 class FootContact:
     """A foot: its sole frame and the contact points (sole corners) in that frame."""
@@ -94,8 +122,103 @@ class WbcResult:
     total_ms: float
 
 
+class _Pattern:
+    """The QP's structure for one set of stance feet (and the gains it depends on), built once
+    and refilled in place every tick.
+
+    Decision vector ``x = [f (3 k: the stance corners' forces, (fx, fy, fz) per corner),
+    v_dot (nv)]``: the swing corners' forces are zero and are not variables. The normal
+    forces' bounds are DAQP's simple bounds on the first 3 k variables. The rows of ``A``, in
+    this order: the unactuated rows of ``M v_dot - J_c^T f = -h`` (floating-base dynamics,
+    equalities), the stance feet's zero spatial acceleration (6 each, equalities), the
+    friction pyramids (4 per corner, constant), and last the actuated rows of
+    ``M v_dot - J_c^T f + h`` inside the torque limits. The torque rows come last so that a
+    first solve can leave them out (a prefix of the arrays): when its solution is within the
+    limits it is the solution of the whole QP (a constraint inactive at the optimum of the
+    relaxed problem changes nothing), else the whole QP is solved.
+    """
+
+    def __init__(self, qp: "WholeBodyQp", stance: tuple):
+        g, nv = qp.g, qp.nv
+        self.gains = dict(vars(g))
+        self.stance = [f for f in qp.feet if f.name in stance]
+        self.swing = [f for f in qp.feet if f.name not in stance]
+        # Stance corners: (foot, local slice of the force columns, global corner slice).
+        self.blocks, k = [], 0
+        for foot in self.stance:
+            kf = foot.points.shape[1]
+            self.blocks.append((foot, slice(3 * k, 3 * (k + kf)), qp.corner_slices[foot.name]))
+            k += kf
+        self.k = k
+        self.nb = nb = 3 * k
+        self.n = n = nb + nv
+        nu_rows, na = len(qp.unact_rows), len(qp.act_rows)
+        self.nst = nst = 6 * len(self.stance)
+        self.r_st = nu_rows  # first stance-foot row
+        self.r_fr = r_fr = nu_rows + nst  # first friction row
+        self.r_tq = r_tq = r_fr + 4 * k  # first torque row
+        self.mA = mA = r_tq + na
+        A = np.zeros((mA, n))
+        bu = np.zeros(nb + mA)
+        bl = np.zeros(nb + mA)
+        sense = np.zeros(nb + mA, dtype=np.int32)
+        mu = g.friction
+        for c in range(k):
+            ix, iy, iz = 3 * c, 3 * c + 1, 3 * c + 2
+            bu[ix] = bu[iy] = INF
+            bl[ix] = bl[iy] = -INF
+            bl[iz], bu[iz] = g.fz_min_stance, g.fz_max
+            r = r_fr + 4 * c
+            for j, i in enumerate((ix, iy)):  # |f_t| <= mu f_z as two half-planes
+                A[r + 2 * j, i], A[r + 2 * j, iz] = 1.0, -mu
+                bl[nb + r + 2 * j], bu[nb + r + 2 * j] = -INF, 0.0
+                A[r + 2 * j + 1, i], A[r + 2 * j + 1, iz] = 1.0, mu
+                bl[nb + r + 2 * j + 1], bu[nb + r + 2 * j + 1] = 0.0, INF
+        sense[nb:nb + r_fr] = 5  # floating-base dynamics, stance feet
+        self.A, self.bu, self.bl, self.sense = A, bu, bl, sense
+        self.m1 = nb + r_tq  # length of bu, bl, sense without the torque rows
+        # Cost: sum_i w_i ||J_i v_dot - b_i||^2 + posture + regularization.
+        H = np.zeros((n, n))
+        H[np.arange(nb), np.arange(nb)] = g.w_force
+        self.H, self.f = H, np.zeros(n)
+        D = np.full(nv, g.w_vdot)
+        D[qp.act_rows] += g.w_posture
+        # Task rows: CoM (3), pelvis orientation (3), each swing foot (6).
+        self.ntask = 6 + 6 * len(self.swing)
+        self.Jt = np.zeros((self.ntask, nv))
+        self.bt = np.zeros(self.ntask)
+        self.wt = np.r_[np.full(3, g.w_com), np.full(3, g.w_pelvis),
+                        np.full(6 * len(self.swing), g.w_foot)]
+        if qp.pelvis_is_base:  # its angular velocity is v[0:3]: a constant task on the diagonal
+            self.Jt[3:6, qp.base_v:qp.base_v + 3] = np.eye(3)
+            self.wt[3:6] = 0.0
+            D[qp.base_v:qp.base_v + 3] += g.w_pelvis
+        self.D = np.diag(D)
+
+
+def _index(rows: np.ndarray):
+    """A slice when the indices are contiguous and increasing (cheaper than fancy indexing)."""
+    if len(rows) and np.array_equal(rows, np.arange(rows[0], rows[-1] + 1)):
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
+def _quaternion_matrix(w: float, x: float, y: float, z: float) -> tuple:
+    """Rows of the rotation matrix of a (not necessarily unit) quaternion, as Drake's."""
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return ((1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)),
+            (s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)),
+            (s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)))
+
+
 class WholeBodyQp:
-    """The inverse-dynamics QP for one floating-base MultibodyPlant."""
+    """The inverse-dynamics QP for one floating-base MultibodyPlant.
+
+    Per tick: the plant's mass matrix, bias term, the stance feet's corner Jacobians and the
+    feet's spatial Jacobians and bias accelerations (Drake), the QP refilled in preallocated
+    arrays of its stance pattern, and DAQP (first without the torque rows, see
+    :class:`_Pattern`).
+    """
 
     def __init__(self, plant, feet: list[FootContact], pelvis_frame, nominal_q: np.ndarray,
                  gains: WbcGains | None = None):
@@ -107,16 +230,25 @@ class WholeBodyQp:
         self.nq, self.nv = plant.num_positions(), plant.num_velocities()
         self.nc = sum(f.points.shape[1] for f in feet)
         self.n = self.nv + 3 * self.nc
+        self.corner_slices, k0 = {}, 0
+        for f in feet:
+            self.corner_slices[f.name] = slice(k0, k0 + f.points.shape[1])
+            k0 += f.points.shape[1]
         self.mass = plant.CalcTotalMass(self.context)
         base = pelvis_frame.body()
         self.base_v = base.floating_velocities_start_in_v()
         self.base_q = base.floating_positions_start()
+        self.t_rows = slice(self.base_v + 3, self.base_v + 6)
         B = plant.MakeActuationMatrix()  # nv x nu
         self.B = B
         self.act_rows = np.nonzero(np.abs(B).sum(axis=1) > 0)[0]  # actuated velocities
         self.unact_rows = np.setdiff1d(np.arange(self.nv), self.act_rows)
+        self.a_idx, self.u_idx = _index(self.act_rows), _index(self.unact_rows)
         self.Ba = B[self.act_rows, :]  # square selection: u = Ba^T tau_a
+        self.Ba_is_identity = bool(self.Ba.shape[0] == self.Ba.shape[1]
+                                   and np.array_equal(self.Ba, np.eye(len(self.Ba))))
         self.u_max = plant.GetEffortUpperLimits()
+        self.u_min = -self.u_max
         self.tau_max = np.abs(self.Ba @ self.u_max)
         self.nominal_q = np.asarray(nominal_q, float)
         # Position index of each actuated velocity (one-dof joints).
@@ -126,9 +258,51 @@ class WholeBodyQp:
             if joint.num_velocities() == 1:
                 v_to_q[joint.velocity_start()] = joint.position_start()
         self.act_q = np.array([v_to_q[i] for i in self.act_rows])
+        self.q_idx = _index(self.act_q)
+        self.q0_act = self.nominal_q[self.act_q]
         self.world = plant.world_frame()
+        self.gravity = np.asarray(plant.gravity_field().gravity_vector(), float)
         self.last_u = np.zeros(plant.num_actuators())
         self.failures = 0
+        self.torque_resolves = 0  # ticks whose first solve broke a torque limit
+        self._patterns = {}
+        self._check_shortcuts()
+
+    def _check_shortcuts(self):
+        """Exact identities of a floating base whose twist is in world, checked once on a
+        generic state (else the general Drake calls are used):
+
+        - the pelvis, when it is the base body's own frame, has angular velocity v[0:3]
+          (Jacobian [I 0], zero bias acceleration) and the rotation of the base quaternion;
+        - gravity's generalized forces are g^T M[3:6] (``M[3:6] / m`` is the CoM Jacobian
+          and tau_g = m J_com^T g).
+        """
+        plant, ctx = self.plant, self.context
+        rng = np.random.default_rng(0)
+        q = self.nominal_q.copy()
+        q[self.act_q] += rng.uniform(-0.3, 0.3, len(self.act_q))
+        quat = rng.normal(size=4)
+        q[self.base_q:self.base_q + 4] = 1.3 * quat / np.linalg.norm(quat)  # not unit
+        self._set_state(q, rng.normal(size=self.nv))
+        base = self.pelvis.body()
+        self.pelvis_is_base = False
+        if base.is_floating_base_body() and self.pelvis.index() == base.body_frame().index():
+            J, b = self._spatial(self.pelvis)
+            E = np.zeros((3, self.nv))
+            E[:, self.base_v:self.base_v + 3] = np.eye(3)
+            R = np.array(_quaternion_matrix(*q[self.base_q:self.base_q + 4]))
+            R_drake = self.pelvis.CalcPoseInWorld(ctx).rotation().matrix()
+            self.pelvis_is_base = bool(np.max(np.abs(J[:3] - E)) < 1e-12
+                                       and np.max(np.abs(b[:3])) < 1e-12
+                                       and np.max(np.abs(R - R_drake)) < 1e-12)
+        M = plant.CalcMassMatrix(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        scale = max(1.0, float(np.max(np.abs(tau_g))))
+        self.gravity_from_M = bool(base.is_floating_base_body() and np.max(
+            np.abs(self.gravity @ M[self.t_rows] - tau_g)) < 1e-9 * scale)
+        # Gravity along z only: tau_g = g_z M[5] (the products by zero add nothing).
+        self.gz_only = bool(self.gravity[0] == 0.0 and self.gravity[1] == 0.0)
+        self._set_state(self.nominal_q, np.zeros(self.nv))
 
     # -- kinematics ----------------------------------------------------------------------
     def _set_state(self, q, v):
@@ -139,167 +313,140 @@ class WholeBodyQp:
         return self.plant.CalcCenterOfMassPositionInWorld(self.context)
 
     def _spatial(self, frame):
-        J = self.plant.CalcJacobianSpatialVelocity(self.context, W, frame, np.zeros(3),
+        J = self.plant.CalcJacobianSpatialVelocity(self.context, W, frame, _ZERO3,
                                                    self.world, self.world)
-        a = self.plant.CalcBiasSpatialAcceleration(self.context, W, frame, np.zeros(3),
+        a = self.plant.CalcBiasSpatialAcceleration(self.context, W, frame, _ZERO3,
                                                    self.world, self.world)
-        return J, np.concatenate([a.rotational(), a.translational()])
+        return J, a.get_coeffs()  # [rotational; translational]
 
-    def _contact_rows(self, stance: tuple, foot_slices: dict):
-        """Friction pyramid rows of the stance corners and zero-force rows of the swing ones:
-        (A, lo, hi) over the decision vector, cached per stance pattern."""
-        key = (stance, self.g.friction, self.g.fz_max, self.g.fz_min_stance)
-        cache = self.__dict__.setdefault("_contact_cache", {})
-        if key in cache:
-            return cache[key]
-        g, nv, n, mu = self.g, self.nv, self.n, self.g.friction
-        rows, lo, hi = [], [], []
-        for foot in self.feet:
-            sl = foot_slices[foot.name]
-            for k in range(sl.start, sl.stop):
-                ix, iy, iz = nv + 3 * k, nv + 3 * k + 1, nv + 3 * k + 2
-                if foot.name not in stance:
-                    for i in (ix, iy, iz):
-                        r = np.zeros(n); r[i] = 1.0
-                        rows.append(r); lo.append(0.0); hi.append(0.0)
-                    continue
-                r = np.zeros(n); r[iz] = 1.0
-                rows.append(r); lo.append(g.fz_min_stance); hi.append(g.fz_max)
-                for i in (ix, iy):  # |f_t| <= mu f_z as two half-planes
-                    r = np.zeros(n); r[i] = 1.0; r[iz] = -mu
-                    rows.append(r); lo.append(-INF); hi.append(0.0)
-                    r = np.zeros(n); r[i] = 1.0; r[iz] = mu
-                    rows.append(r); lo.append(0.0); hi.append(INF)
-        cache[key] = (np.array(rows), np.array(lo), np.array(hi))
-        return cache[key]
+    def _pattern(self, stance) -> _Pattern:
+        P = self._patterns.get(stance)
+        if P is None or P.gains != vars(self.g):  # new stance pattern, or gains changed
+            P = self._patterns[stance] = _Pattern(self, tuple(stance))
+        return P
 
-    def solve(self, q, v, ref: WbcReferences) -> WbcResult:
+    def solve(self, q, v, ref: WbcReferences, state=None) -> WbcResult:
+        """The QP at (q, v); ``state``: optionally the same as one vector [q; v]."""
         t0 = time.perf_counter()
-        g, nv, n = self.g, self.nv, self.n
-        self._set_state(q, v)
-        plant, ctx = self.plant, self.context
+        g, nv = self.g, self.nv
+        plant, ctx, world = self.plant, self.context, self.world
+        if state is not None:
+            plant.SetPositionsAndVelocities(ctx, state)
+        else:
+            self._set_state(q, v)
+        P = self._pattern(ref.stance)
+        nb, A, bu, bl = P.nb, P.A, P.bu, P.bl
+        u_rows, a_rows = self.u_idx, self.a_idx
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx)
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        h = Cv - tau_g  # M v_dot + h = B u + J^T f
+        tr = self.t_rows
+        if not self.gravity_from_M:
+            h = Cv - plant.CalcGravityGeneralizedForces(ctx)
+        elif self.gz_only:
+            h = Cv - self.gravity[2] * M[tr.start + 2]
+        else:
+            h = Cv - self.gravity @ M[tr]
+        # M v_dot + h = B u + J^T f: the unactuated rows (equalities) and the actuated ones
+        # (torques); the stance feet do not accelerate.
+        r_tq = P.r_tq
+        A[:P.r_st, nb:] = M[u_rows]
+        A[r_tq:, nb:] = M[a_rows]
+        r = P.r_st
+        for foot, cols, _ in P.blocks:
+            JcT = plant.CalcJacobianTranslationalVelocity(ctx, W, foot.frame, foot.points,
+                                                          world, world).T
+            np.negative(JcT[u_rows], out=A[:P.r_st, cols])
+            np.negative(JcT[a_rows], out=A[r_tq:, cols])
+            J6, b6 = self._spatial(foot.frame)
+            A[r:r + 6, nb:] = J6
+            np.negative(b6, out=bu[nb + r:nb + r + 6])
+            bl[nb + r:nb + r + 6] = bu[nb + r:nb + r + 6]
+            r += 6
+        np.negative(h[u_rows], out=bu[nb:nb + P.r_st])
+        bl[nb:nb + P.r_st] = bu[nb:nb + P.r_st]
 
-        # Contact Jacobians (world, at the sole corners).
-        Jc_list, foot_slices, k0 = [], {}, 0
-        for foot in self.feet:
-            Jf = plant.CalcJacobianTranslationalVelocity(ctx, W, foot.frame, foot.points,
-                                                         self.world, self.world)
-            Jc_list.append(Jf)
-            k = foot.points.shape[1]
-            foot_slices[foot.name] = slice(k0, k0 + k)
-            k0 += k
-        Jc = np.vstack(Jc_list)  # (3 nc, nv)
-        fi = slice(nv, n)
-
-        # Costs: sum_i w_i ||A_i x - b_i||^2.
-        rows, rhs, wts = [], [], []
-
-        def task(A, b, w):
-            rows.append(A); rhs.append(b); wts.append(np.full(len(b), w))
-
-        # CoM (rows 3:6 of M are m J_com).
-        t_rows = slice(self.base_v + 3, self.base_v + 6)
-        Jcom = M[t_rows, :] / self.mass
-        bcom = Cv[t_rows] / self.mass  # bias (Cv includes no gravity)
-        p_com = self.com()
-        v_com = Jcom @ v
-        a_des = ref.com[6:9] + g.com_kp * (ref.com[0:3] - p_com) + g.com_kd * (ref.com[3:6] - v_com)
-        A = np.zeros((3, n)); A[:, :nv] = Jcom
-        task(A, a_des - bcom, g.w_com)
-
-        # Pelvis orientation: level, yaw from the generator.
-        Jp, bp = self._spatial(self.pelvis)
-        X = self.pelvis.CalcPoseInWorld(ctx)
-        R_des = yaw_rotation(ref.pelvis_yaw[0])
-        w_cur = Jp[:3] @ v
-        w_des = np.array([0.0, 0.0, ref.pelvis_yaw[1]])
-        alpha = (np.array([0.0, 0.0, ref.pelvis_yaw[2]])
-                 + g.pelvis_kp * rotation_error(R_des, X.rotation().matrix())
-                 + g.pelvis_kd * (w_des - w_cur))
-        A = np.zeros((3, n)); A[:, :nv] = Jp[:3]
-        task(A, alpha - bp[:3], g.w_pelvis)
-
-        # Swing feet: 6-D pose tracking.
-        eq_rows, eq_rhs = [], []
-        for foot in self.feet:
-            Jf6, bf6 = self._spatial(foot.frame)
-            if foot.name in ref.stance:
-                A = np.zeros((6, n)); A[:, :nv] = Jf6
-                eq_rows.append(A); eq_rhs.append(-bf6)  # the stance foot does not accelerate
-                continue
+        # Tasks, rows of Jt v_dot ~ bt: CoM (rows 3:6 of M are m J_com), pelvis, swing feet.
+        Jt, bt = P.Jt, P.bt
+        np.divide(M[tr], self.mass, out=Jt[0:3])
+        p_com = plant.CalcCenterOfMassPositionInWorld(ctx)
+        v_com = Jt[0:3] @ v
+        rc = ref.com
+        for i in range(3):
+            bt[i] = (rc[6 + i] + g.com_kp * (rc[i] - p_com[i]) + g.com_kd * (rc[3 + i] - v_com[i])
+                     - Cv[tr.start + i] / self.mass)
+        if self.pelvis_is_base:
+            b0 = self.base_q
+            Rp = _quaternion_matrix(*q[b0:b0 + 4].tolist())
+            w_cur, bp = v[self.base_v:self.base_v + 3], _ZERO3
+        else:
+            Rp = self.pelvis.CalcPoseInWorld(ctx).rotation().matrix().tolist()
+            Jp, bp6 = self._spatial(self.pelvis)
+            Jt[3:6] = Jp[:3]
+            w_cur, bp = Jp[:3] @ v, bp6[:3]
+        yaw = ref.pelvis_yaw
+        e = _yaw_rotation_error(float(yaw[0]), Rp)
+        bt[3] = g.pelvis_kp * e[0] - g.pelvis_kd * w_cur[0] - bp[0]
+        bt[4] = g.pelvis_kp * e[1] - g.pelvis_kd * w_cur[1] - bp[1]
+        bt[5] = yaw[2] + g.pelvis_kp * e[2] + g.pelvis_kd * (yaw[1] - w_cur[2]) - bp[2]
+        r = 6
+        for foot in P.swing:
             pos, vel, acc = ref.swing[foot.name]
-            Xf = foot.frame.CalcPoseInWorld(ctx)
-            Vf = Jf6 @ v
-            R_des = yaw_rotation(pos[3])
-            ang = (np.array([0, 0, acc[3]]) + g.foot_kp * rotation_error(R_des, Xf.rotation().matrix())
-                   + g.foot_kd * (np.array([0, 0, vel[3]]) - Vf[:3]))
-            lin = (acc[:3] + g.foot_kp * (pos[:3] - Xf.translation())
-                   + g.foot_kd * (vel[:3] - Vf[3:]))
-            A = np.zeros((6, n)); A[:, :nv] = Jf6
-            task(A, np.concatenate([ang, lin]) - bf6, g.w_foot)
+            J6, b6 = self._spatial(foot.frame)
+            Jt[r:r + 6] = J6
+            X = foot.frame.CalcPoseInWorld(ctx).GetAsMatrix34().tolist()  # [R | p]
+            Vf = J6 @ v
+            e = _yaw_rotation_error(float(pos[3]), X)
+            kp, kd = g.foot_kp, g.foot_kd
+            bt[r] = kp * e[0] - kd * Vf[0] - b6[0]
+            bt[r + 1] = kp * e[1] - kd * Vf[1] - b6[1]
+            bt[r + 2] = acc[3] + kp * e[2] + kd * (vel[3] - Vf[2]) - b6[2]
+            for i in range(3):
+                bt[r + 3 + i] = (acc[i] + kp * (pos[i] - X[i][3]) + kd * (vel[i] - Vf[3 + i])
+                                 - b6[3 + i])
+            r += 6
+        if self.pelvis_is_base:  # the constant pelvis rows are on P.D; their target here
+            bt[3:6] *= g.w_pelvis
+        JtW = Jt.T * P.wt
+        np.add(JtW @ Jt, P.D, out=P.H[nb:, nb:])
+        fv = P.f[nb:]
+        np.matmul(JtW, bt, out=fv)
+        if self.pelvis_is_base:
+            fv[self.base_v:self.base_v + 3] += bt[3:6]
+        fv[a_rows] += g.w_posture * (g.posture_kp * (self.q0_act - q[self.q_idx])
+                                     - g.posture_kd * v[a_rows])
+        np.negative(fv, out=fv)
 
-        # Posture on the actuated joints.
-        qa = q[self.act_q]
-        q0 = self.nominal_q[self.act_q]
-        if getattr(self, "_posture_A", None) is None:
-            self._posture_A = np.zeros((len(self.act_rows), n))
-            self._posture_A[np.arange(len(self.act_rows)), self.act_rows] = 1.0
-        task(self._posture_A, g.posture_kp * (q0 - qa) - g.posture_kd * v[self.act_rows],
-             g.w_posture)
-
-        Aall = np.vstack(rows); ball = np.concatenate(rhs); wall = np.concatenate(wts)
-        Aw = Aall * wall[:, None]
-        H = Aw.T @ Aall
-        f = -Aw.T @ ball
-        # Regularization of accelerations and forces, on the diagonal.
-        H[np.arange(nv), np.arange(nv)] += g.w_vdot
-        H[np.arange(nv, n), np.arange(nv, n)] += g.w_force
-
-        # Equalities: floating-base dynamics, stance feet.
-        u_rows = self.unact_rows
-        A = np.zeros((len(u_rows), n))
-        A[:, :nv] = M[u_rows]
-        A[:, fi] = -Jc[:, u_rows].T
-        eq_rows.insert(0, A); eq_rhs.insert(0, -h[u_rows])
-        Aeq = np.vstack(eq_rows); beq = np.concatenate(eq_rhs)
-
-        # Inequalities: friction pyramids, swing corners force-free (constant per stance
-        # pattern, cached), torque limits.
-        A_fr, lo_fr, hi_fr = self._contact_rows(tuple(sorted(ref.stance)), foot_slices)
-        a_rows = self.act_rows
-        T = np.zeros((len(a_rows), n))
-        T[:, :nv] = M[a_rows]
-        T[:, fi] = -Jc[:, a_rows].T
-        t_off = h[a_rows]
-        A_in = np.vstack([A_fr, T])
-        lo_in = np.concatenate([lo_fr, -self.tau_max - t_off])
-        hi_in = np.concatenate([hi_fr, self.tau_max - t_off])
-
-        A = np.vstack([Aeq, A_in])
-        bl = np.concatenate([beq, lo_in])
-        bu = np.concatenate([beq, hi_in])
-        sense = np.zeros(len(bl), dtype=np.int32)
-        sense[:len(beq)] = 5  # equality
         ts = time.perf_counter()
-        x, _, exitflag, _ = daqp.solve(H, f, A, np.minimum(bu, INF), np.maximum(bl, -INF), sense)
-        solve_ms = (time.perf_counter() - ts) * 1e3
-        ok = exitflag >= 1 and np.all(np.isfinite(x))
-        if ok:
+        m1 = P.m1
+        x, _, exitflag, _ = daqp.solve(P.H, P.f, A[:P.r_tq], bu[:m1], bl[:m1], P.sense[:m1])
+        tau_a = None
+        if exitflag >= 1:
             x = np.asarray(x)
-            tau_a = T @ x + t_off
-            u = self.Ba.T @ tau_a
-            u = np.clip(u, -self.u_max, self.u_max)
+            tau_a = A[r_tq:] @ x + h[a_rows]
+            if not (np.abs(tau_a) <= self.tau_max).all():
+                # A torque limit binds: the whole QP.
+                self.torque_resolves += 1
+                np.subtract(self.tau_max, h[a_rows], out=bu[m1:])
+                np.subtract(-self.tau_max, h[a_rows], out=bl[m1:])
+                x, _, exitflag, _ = daqp.solve(P.H, P.f, A, bu, bl, P.sense)
+                x = np.asarray(x)
+                tau_a = A[r_tq:] @ x + h[a_rows]
+        solve_ms = (time.perf_counter() - ts) * 1e3
+        ok = exitflag >= 1 and math.isfinite(float(x.sum()))
+        if ok:
+            u = tau_a.copy() if self.Ba_is_identity else self.Ba.T @ tau_a
+            np.minimum(np.maximum(u, self.u_min, out=u), self.u_max, out=u)
             self.last_u = u
-            forces = x[fi].reshape(-1, 3).T
+            forces = np.zeros((3, self.nc))
+            for _, cols, corners in P.blocks:
+                forces[:, corners] = x[cols].reshape(-1, 3).T
             status = "optimal"
         else:
             # Safe fallback: gravity compensation plus joint damping towards the posture.
             self.failures += 1
-            tau_a = -tau_g[a_rows] + 50.0 * (q0 - qa) - 5.0 * v[a_rows]
+            tau_g = plant.CalcGravityGeneralizedForces(ctx)
+            qa = q[self.act_q]
+            tau_a = -tau_g[self.act_rows] + 50.0 * (self.q0_act - qa) - 5.0 * v[self.act_rows]
             u = np.clip(self.Ba.T @ tau_a, -self.u_max, self.u_max)
             forces = np.zeros((3, self.nc))
             status = f"daqp exitflag {exitflag}"
