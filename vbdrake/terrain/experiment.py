@@ -252,12 +252,12 @@ def humanoid_columns(loggers, context) -> dict:
     return cols
 
 
-def landed_footsteps(scenario, table, built) -> list[dict]:
+def landed_footsteps(scenario, table, built, context) -> list[dict]:
     """Each landing after the start: where the plant's foot landed (measured), the height
     the generator planned for it, and the true terrain height under the sole's centre."""
     from vbdrake.control.experiment import measured_footsteps
 
-    st_ = built.generator.generator_state(built.systems["context_generator"])
+    st_ = built.generator.generator_state(built.generator.GetMyContextFromRoot(context))
     planned = [f for f in st_.placed if f.t_land > 0]
     boxes = built.systems["boxes"]
     out = []
@@ -282,9 +282,8 @@ def landed_footsteps(scenario, table, built) -> list[dict]:
 def rough_metrics(scenario, table, context, built) -> dict:
     from vbdrake.control.experiment import humanoid_metrics
 
-    built.systems["context_generator"] = built.generator.GetMyContextFromRoot(context)
     m = humanoid_metrics(scenario, table, context, built)
-    landed = landed_footsteps(scenario, table, built)
+    landed = landed_footsteps(scenario, table, built, context)
     err = [abs(s["z_planned"] - s["z_true"]) for s in landed]
     stubs = built.systems["stubs"].events
     m.update({
@@ -333,7 +332,7 @@ def time_budget(scenario, built, context) -> dict:
     sim = context.get_time()
     wall = time.perf_counter() - built.systems.get("wall0", math.nan)
     wbc = built.systems["wbc"]
-    st_ = built.generator.generator_state(built.systems["context_generator"])
+    st_ = built.generator.generator_state(built.generator.GetMyContextFromRoot(context))
     parts = {"whole_body_controller": 1e-3 * float(np.sum(wbc.tick_ms)),
              "pattern_generator_mpc": 1e-3 * float(np.sum(st_.solve_ms))}
     est = built.systems.get("estimator")
