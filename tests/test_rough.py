@@ -17,9 +17,10 @@ from vbdrake.viz.plots import read_trajectory
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     out = {}
-    for name in ("rough-obstacle", "rough-stairs", "rough-unknown"):
+    for name, overrides in (("rough-obstacle", []), ("rough-stairs", []), ("rough-unknown", []),
+                            ("rough-stairs-low-map", ["rough.map_height_bias=-0.015"])):
         d = tmp_path_factory.mktemp(name)
-        run_scenario(load_scenario(name), d, progress=False)
+        run_scenario(load_scenario(name.replace("-low-map", ""), overrides), d, progress=False)
         out[name] = d
     return out
 
@@ -75,6 +76,20 @@ def test_rough_stairs_are_climbed_tread_by_tread(runs):
         i = np.argmin(np.abs(hm["x"] - b.center[0]))
         j = np.argmin(np.abs(hm["y"] - 0.0))
         assert hm["z"][j, i] == pytest.approx(true_height(boxes, hm["x"][i], hm["y"][j]), abs=0.01)
+
+
+def test_a_map_too_low_is_met_by_the_early_contact_compliance(runs):
+    """Thesis 6.1: with every mapped height 1.5 cm too low, each swing foot meets the ground
+    before its planned landing; the controller switches it to support where the contact
+    comes, and the stairs are climbed all the same."""
+    m, landings, t = read(runs["rough-stairs-low-map"])
+    assert not m["fell"] and m["wbc_failures"] == 0 and m["toe_stubs"] == 0
+    assert max(s["z_true"] for s in landings) == pytest.approx(0.24)
+    later = [s for s in landings if s["t_land"] > 2.0]
+    assert m["early_contacts"] >= len(later) - 2
+    for s in later:
+        assert s["z_planned"] == pytest.approx(s["z_true"] - 0.015, abs=0.005)  # planned low
+        assert s["z_sole"] == pytest.approx(s["z_true"], abs=0.005)  # stopped on the ground
 
 
 def test_without_perception_the_robot_stubs_its_toe_on_the_board_and_falls(runs):

@@ -26,6 +26,9 @@ class RoughTerrainConfig:
     map_length: float = 4.0
     map_half_width: float = 1.0
     footholds: FootholdParameters = dc.field(default_factory=FootholdParameters)
+    # m added to every reconstructed height before the generator reads it: a miscalibrated
+    # map (negative: the ground comes early), for the early-contact compliance of 6.1.
+    map_height_bias: float = 0.0
 
     def validate(self) -> None:
         if not (-30.0 <= self.neck_tilt_deg <= 45.0):
@@ -35,6 +38,9 @@ class RoughTerrainConfig:
                                               and self.known_start[2] < self.known_start[3]):
             raise ValueError(f"rough.known_start must be (x0, x1, y0, y1) with x0 < x1 and "
                              f"y0 < y1, got {self.known_start}")
+        if not (math.isfinite(self.map_height_bias) and abs(self.map_height_bias) < 0.1):
+            raise ValueError(f"rough.map_height_bias must be a finite number under 0.1 m, "
+                             f"got {self.map_height_bias!r}")
         for name in ("map_length", "map_half_width"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):

@@ -143,7 +143,8 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     common = dict(initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
     if rough.perception:
         gen = TerrainPatternGenerator(params, footholds=rough.footholds,
-                                      known_ground=[(start_polygon(scenario), 0.0)], **common)
+                                      known_ground=[(start_polygon(scenario), 0.0)],
+                                      height_bias=rough.map_height_bias, **common)
     else:
         gen = WalkingPatternGenerator(params, **common)
     gen = builder.AddNamedSystem("pattern_generator", gen)

@@ -53,11 +53,13 @@ class TerrainPatternGenerator(WalkingPatternGenerator):
     ``height_map``: an object with ``x`` (nx,), ``y`` (ny,), ``z`` (ny, nx) in world, NaN
     unknown (the TsdfEstimator's ``heightmap``), or None. The ground under the feet and the
     ``known_ground`` polygons [(polygon (k, 2) ccw, z)] count as known where the map has
-    nothing: the robot stands there.
+    nothing: the robot stands there. ``height_bias`` (m) is added to every mapped height: a
+    miscalibrated map, to exercise the controller's early-contact compliance (thesis 6.1).
     """
 
     def __init__(self, params: WalkingParameters | None = None, *,
-                 footholds: FootholdParameters | None = None, known_ground=(), **kwargs):
+                 footholds: FootholdParameters | None = None, known_ground=(),
+                 height_bias: float = 0.0, **kwargs):
         params = params if params is not None else WalkingParameters()
         sets = kwargs.pop("constraint_sets", None)
         sets = list(sets) if sets is not None else [ZmpSupportConstraint(),
@@ -68,6 +70,7 @@ class TerrainPatternGenerator(WalkingPatternGenerator):
             (min(params.reachability_x), max(params.reachability_x)),
             params.foot.lateral_separation)
         self.known_ground = [(np.asarray(poly, float), float(z)) for poly, z in known_ground]
+        self.height_bias = float(height_bias)
         self._height_map_port = self.DeclareAbstractInputPort("height_map", Value[object](None))
 
     def get_height_map_input_port(self):
@@ -81,7 +84,7 @@ class TerrainPatternGenerator(WalkingPatternGenerator):
         hmap = self._height_map_port.Eval(context)
         if hmap is None:
             return None
-        grid = HeightGrid.of(hmap)
+        grid = HeightGrid(hmap.x, hmap.y, np.asarray(hmap.z) + self.height_bias)
         sole = np.asarray(self.params.foot.corners())
         for side, pose in st.feet.items():
             grid = grid.fill_unknown(place(sole, pose), st.heights[side])
