@@ -89,16 +89,50 @@ def solve_increment(A: np.ndarray, b: np.ndarray, damping: float = 1e-6) -> np.n
 def downsample_maps(V: np.ndarray, N: np.ndarray):
     """Half-resolution vertex and normal maps: the mean of each 2x2 block, unknown if any of
     the four is (KinFu's resizeVMap / resizeNMap)."""
-    h, w = V.shape[0] // 2 * 2, V.shape[1] // 2 * 2
+    return _downsample_maps(np.ascontiguousarray(V, np.float32), np.ascontiguousarray(N, np.float32))
 
-    def mean4(M):
-        return 0.25 * (M[0:h:2, 0:w:2] + M[1:h:2, 0:w:2] + M[0:h:2, 1:w:2] + M[1:h:2, 1:w:2])
 
-    V2 = mean4(V)
-    N2 = mean4(N)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        N2 = N2 / np.linalg.norm(N2, axis=2, keepdims=True)
-    return V2.astype(np.float32), N2.astype(np.float32)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _downsample_maps(V, N):
+    h, w = V.shape[0] // 2, V.shape[1] // 2
+    V2 = np.empty((h, w, 3), np.float32)
+    N2 = np.empty((h, w, 3), np.float32)
+    for i in range(h):
+        for j in range(w):
+            nn = 0.0
+            for c in range(3):
+                V2[i, j, c] = 0.25 * (V[2 * i, 2 * j, c] + V[2 * i + 1, 2 * j, c]
+                                      + V[2 * i, 2 * j + 1, c] + V[2 * i + 1, 2 * j + 1, c])
+                m = 0.25 * (N[2 * i, 2 * j, c] + N[2 * i + 1, 2 * j, c]
+                            + N[2 * i, 2 * j + 1, c] + N[2 * i + 1, 2 * j + 1, c])
+                N2[i, j, c] = m
+                nn += m * m
+            inv = 1.0 / math.sqrt(nn)
+            for c in range(3):
+                N2[i, j, c] *= inv
+    return V2, N2
+
+
+@nb.njit(cache=True, nogil=True)
+def _known_points(V, N):
+    """The pixels of the (H, W, 3) maps with a known vertex and normal, as (3, n) arrays."""
+    H, W = V.shape[0], V.shape[1]
+    n = 0
+    for i in range(H):
+        for j in range(W):
+            if math.isfinite(V[i, j, 0]) and math.isfinite(N[i, j, 0]):
+                n += 1
+    P = np.empty((3, n), np.float32)
+    Q = np.empty((3, n), np.float32)
+    k = 0
+    for i in range(H):
+        for j in range(W):
+            if math.isfinite(V[i, j, 0]) and math.isfinite(N[i, j, 0]):
+                for c in range(3):
+                    P[c, k] = V[i, j, c]
+                    Q[c, k] = N[i, j, c]
+                k += 1
+    return P, Q
 
 
 @nb.njit(cache=True, nogil=True)
@@ -238,9 +272,8 @@ def icp_frame_to_model(source: list[tuple[np.ndarray, np.ndarray]],
     levels = len(source)
     for li, iters in zip(range(levels - 1, -1, -1), iterations):
         V, N = source[li]
-        known = np.isfinite(V[..., 0]) & np.isfinite(N[..., 0])
-        V_C = np.ascontiguousarray(V[known].T, np.float32)
-        N_C = np.ascontiguousarray(N[known].T, np.float32)
+        V_C, N_C = _known_points(np.ascontiguousarray(V, np.float32),
+                                 np.ascontiguousarray(N, np.float32))
         mV, mN = (np.ascontiguousarray(m, np.float32) for m in model[li])
         k = intrinsics[li]
         n_pairs = 0
