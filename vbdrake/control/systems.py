@@ -183,12 +183,13 @@ class FootForceEstimator(LeafSystem):
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             a, b = info.bodyA_index(), info.bodyB_index()
-            if b in feet:
+            ka, kb = feet.get(a), feet.get(b)
+            if kb is not None:
                 fz = float(info.contact_force()[2])  # on body B
-                k = feet[b]
-            elif a in feet:
+                k = kb
+            elif ka is not None:
                 fz = -float(info.contact_force()[2])
-                k = feet[a]
+                k = ka
             else:
                 k = None
             if k is not None:
@@ -197,7 +198,7 @@ class FootForceEstimator(LeafSystem):
                 den += fz
                 num_x += fz * p[0]
                 num_y += fz * p[1]
-            if ((a not in feet and a not in ground) or (b not in feet and b not in ground)):
+            if (ka is None and a not in ground) or (kb is None and b not in ground):
                 other = 1.0  # any body but the feet touches anything (a fall)
         cop = (num_x / den, num_y / den) if den > 1e-6 else (math.nan, math.nan)
         value.set_value(np.array([fn[0], fn[1], cop[0], cop[1], other]))

@@ -24,6 +24,7 @@ import math
 import time
 
 import daqp
+import numba as nb
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
@@ -122,6 +123,168 @@ class WbcResult:
     total_ms: float
 
 
+@nb.njit(cache=True)
+def _cholesky(A, n):  # pragma: no cover (compiled)
+    """Lower Cholesky factor of the leading n x n block of A, in place; False if not positive
+    definite."""
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= A[i, k] * A[j, k]
+            A[i, j] = t / d
+    return True
+
+
+@nb.njit(cache=True)
+def _cho_solve(L, n, b):  # pragma: no cover (compiled)
+    """Solve (L L^T) y = b in place (b: (n,) or (n, m))."""
+    m = b.shape[1]
+    for c in range(m):
+        for i in range(n):
+            t = b[i, c]
+            for k in range(i):
+                t -= L[i, k] * b[k, c]
+            b[i, c] = t / L[i, i]
+        for i in range(n - 1, -1, -1):
+            t = b[i, c]
+            for k in range(i + 1, n):
+                t -= L[k, i] * b[k, c]
+            b[i, c] = t / L[i, i]
+
+
+@nb.njit(cache=True)
+def _equality_qp(M, h, Jc, Jst, bst, Jt, wt, bt, D, q, v, act_q, act_rows, q0_act, u_rows,
+                 w_post, post_kp, post_kd, w_force, fz_min, fz_max, mu, tau_max, Hvv, fv, x,
+                 tau_a):  # pragma: no cover (compiled)
+    """The QP's cost (Hvv, fv over v_dot) and its equality-constrained solution.
+
+    Cost: sum_i wt_i (Jt_i v_dot - bt_i)^2 / 2 + diag(D) + the posture's linear term, and
+    w_force ||f||^2 / 2. Equalities: the unactuated rows of the dynamics, C f = M_u v_dot +
+    h_u with C = J_c,u^T, and the stance feet, Jst v_dot = -bst. The forces enter nothing
+    else, so they are eliminated exactly: f = C^T (C C^T)^-1 r, r = M_u v_dot + h_u, at a
+    cost w_force/2 r^T (C C^T)^-1 r; the KKT system in v_dot is solved by its Schur
+    complement (Cholesky factors of the reduced Hessian and of Jst H^-1 Jst^T). Writes
+    x = [f, v_dot] and the actuated torques; returns True when this point satisfies every
+    inequality of the QP (normal-force bounds, friction pyramids, torque limits): then it is
+    the QP's solution (no inequality is active at it). False also when a factor fails.
+    """
+    nv = M.shape[0]
+    nb = Jc.shape[0]
+    ns = Jst.shape[0]
+    nt = Jt.shape[0]
+    nu = u_rows.shape[0]
+    # Cost over v_dot.
+    for i in range(nv):
+        for j in range(i + 1):
+            t = 0.0
+            for r in range(nt):
+                t += wt[r] * Jt[r, i] * Jt[r, j]
+            Hvv[i, j] = t
+            Hvv[j, i] = t
+        Hvv[i, i] += D[i]
+        t = 0.0
+        for r in range(nt):
+            t += Jt[r, i] * wt[r] * bt[r]
+        fv[i] = -t
+    for j in range(act_rows.shape[0]):
+        i = act_rows[j]
+        fv[i] -= w_post * (post_kp * (q0_act[j] - q[act_q[j]]) - post_kd * v[i])
+    # Eliminate the forces: G = C C^T, Y = G^-1 [M_u | h_u].
+    G = np.empty((nu, nu))
+    for a in range(nu):
+        for b in range(a + 1):
+            t = 0.0
+            for c in range(nb):
+                t += Jc[c, u_rows[a]] * Jc[c, u_rows[b]]
+            G[a, b] = t
+            G[b, a] = t
+    Y = np.empty((nu, nv + 1))
+    for a in range(nu):
+        for j in range(nv):
+            Y[a, j] = M[u_rows[a], j]
+        Y[a, nv] = h[u_rows[a]]
+    if not _cholesky(G, nu):
+        return False
+    _cho_solve(G, nu, Y)
+    # Reduced Hessian and linear term: Hvv + w M_u^T Y_M, fv + w M_u^T Y_h.
+    Hr = np.empty((nv, nv))
+    fr = np.empty((nv, 1 + ns))  # column 0: -f_red; then Jst^T
+    for i in range(nv):
+        for j in range(i + 1):
+            t = 0.0
+            for a in range(nu):
+                t += M[u_rows[a], i] * Y[a, j]
+            Hr[i, j] = Hvv[i, j] + w_force * t
+        t = 0.0
+        for a in range(nu):
+            t += M[u_rows[a], i] * Y[a, nv]
+        fr[i, 0] = -(fv[i] + w_force * t)
+        for r in range(ns):
+            fr[i, 1 + r] = Jst[r, i]
+    if not _cholesky(Hr, nv):
+        return False
+    _cho_solve(Hr, nv, fr)  # z = -H^-1 f_red, Z = H^-1 Jst^T
+    # Schur complement: (Jst Z) mu = Jst z + bst; v_dot = z - Z mu.
+    S = np.empty((ns, ns))
+    rhs = np.empty((ns, 1))
+    for a in range(ns):
+        for b in range(a + 1):
+            t = 0.0
+            for k in range(nv):
+                t += Jst[a, k] * fr[k, 1 + b]
+            S[a, b] = t
+            S[b, a] = t
+        t = bst[a]
+        for k in range(nv):
+            t += Jst[a, k] * fr[k, 0]
+        rhs[a, 0] = t
+    if not _cholesky(S, ns):
+        return False
+    _cho_solve(S, ns, rhs)
+    for k in range(nv):
+        t = fr[k, 0]
+        for r in range(ns):
+            t -= fr[k, 1 + r] * rhs[r, 0]
+        x[nb + k] = t
+    # f = C^T G^-1 r = C^T (Y_M v_dot + Y_h).
+    lam = np.empty(nu)
+    for a in range(nu):
+        t = Y[a, nv]
+        for k in range(nv):
+            t += Y[a, k] * x[nb + k]
+        lam[a] = t
+    for c in range(nb):
+        t = 0.0
+        for a in range(nu):
+            t += Jc[c, u_rows[a]] * lam[a]
+        x[c] = t
+    ok = True
+    for c in range(nb // 3):
+        fx, fy, fz = x[3 * c], x[3 * c + 1], x[3 * c + 2]
+        if not (fz >= fz_min and fz <= fz_max and fx - mu * fz <= 0.0 and fx + mu * fz >= 0.0
+                and fy - mu * fz <= 0.0 and fy + mu * fz >= 0.0):
+            ok = False
+    for j in range(act_rows.shape[0]):
+        i = act_rows[j]
+        t = h[i]
+        for k in range(nv):
+            t += M[i, k] * x[nb + k]
+        for c in range(nb):
+            t -= Jc[c, i] * x[c]
+        tau_a[j] = t
+        if not abs(t) <= tau_max[j]:
+            ok = False
+    return ok
+
+
 class _Pattern:
     """The QP's structure for one set of stance feet (and the gains it depends on), built once
     and refilled in place every tick.
@@ -136,6 +299,9 @@ class _Pattern:
     first solve can leave them out (a prefix of the arrays): when its solution is within the
     limits it is the solution of the whole QP (a constraint inactive at the optimum of the
     relaxed problem changes nothing), else the whole QP is solved.
+
+    ``A`` and the bounds are filled only when DAQP runs: most ticks are solved by
+    :func:`_equality_qp` (no inequality binds), from ``Jc``, ``Jst`` and ``bst``.
     """
 
     def __init__(self, qp: "WholeBodyQp", stance: tuple):
@@ -177,23 +343,25 @@ class _Pattern:
         sense[nb:nb + r_fr] = 5  # floating-base dynamics, stance feet
         self.A, self.bu, self.bl, self.sense = A, bu, bl, sense
         self.m1 = nb + r_tq  # length of bu, bl, sense without the torque rows
+        self.Jc = np.zeros((nb, nv))  # the stance corners' Jacobians, stacked
+        self.Jst = np.zeros((nst, nv))  # the stance feet's spatial Jacobians
+        self.bst = np.zeros(nst)  # and bias accelerations
+        self.Hvv, self.fv = np.zeros((nv, nv)), np.zeros(nv)
+        self.x, self.tau_a = np.zeros(n), np.zeros(na)
         # Cost: sum_i w_i ||J_i v_dot - b_i||^2 + posture + regularization.
         H = np.zeros((n, n))
         H[np.arange(nb), np.arange(nb)] = g.w_force
         self.H, self.f = H, np.zeros(n)
-        D = np.full(nv, g.w_vdot)
-        D[qp.act_rows] += g.w_posture
+        self.D = np.full(nv, g.w_vdot)
+        self.D[qp.act_rows] += g.w_posture
         # Task rows: CoM (3), pelvis orientation (3), each swing foot (6).
         self.ntask = 6 + 6 * len(self.swing)
         self.Jt = np.zeros((self.ntask, nv))
         self.bt = np.zeros(self.ntask)
         self.wt = np.r_[np.full(3, g.w_com), np.full(3, g.w_pelvis),
                         np.full(6 * len(self.swing), g.w_foot)]
-        if qp.pelvis_is_base:  # its angular velocity is v[0:3]: a constant task on the diagonal
+        if qp.pelvis_is_base:  # its angular velocity is v[0:3]: constant rows
             self.Jt[3:6, qp.base_v:qp.base_v + 3] = np.eye(3)
-            self.wt[3:6] = 0.0
-            D[qp.base_v:qp.base_v + 3] += g.w_pelvis
-        self.D = np.diag(D)
 
 
 def _index(rows: np.ndarray):
@@ -265,6 +433,7 @@ class WholeBodyQp:
         self.last_u = np.zeros(plant.num_actuators())
         self.failures = 0
         self.torque_resolves = 0  # ticks whose first solve broke a torque limit
+        self.fast_solves = 0  # ticks solved without DAQP (no inequality binds)
         self._patterns = {}
         self._check_shortcuts()
 
@@ -335,8 +504,6 @@ class WholeBodyQp:
         else:
             self._set_state(q, v)
         P = self._pattern(ref.stance)
-        nb, A, bu, bl = P.nb, P.A, P.bu, P.bl
-        u_rows, a_rows = self.u_idx, self.a_idx
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx)
         tr = self.t_rows
@@ -346,24 +513,15 @@ class WholeBodyQp:
             h = Cv - self.gravity[2] * M[tr.start + 2]
         else:
             h = Cv - self.gravity @ M[tr]
-        # M v_dot + h = B u + J^T f: the unactuated rows (equalities) and the actuated ones
-        # (torques); the stance feet do not accelerate.
-        r_tq = P.r_tq
-        A[:P.r_st, nb:] = M[u_rows]
-        A[r_tq:, nb:] = M[a_rows]
-        r = P.r_st
+        # The stance feet: corner Jacobians, zero spatial acceleration.
+        r = 0
         for foot, cols, _ in P.blocks:
-            JcT = plant.CalcJacobianTranslationalVelocity(ctx, W, foot.frame, foot.points,
-                                                          world, world).T
-            np.negative(JcT[u_rows], out=A[:P.r_st, cols])
-            np.negative(JcT[a_rows], out=A[r_tq:, cols])
+            P.Jc[cols] = plant.CalcJacobianTranslationalVelocity(ctx, W, foot.frame, foot.points,
+                                                                 world, world)
             J6, b6 = self._spatial(foot.frame)
-            A[r:r + 6, nb:] = J6
-            np.negative(b6, out=bu[nb + r:nb + r + 6])
-            bl[nb + r:nb + r + 6] = bu[nb + r:nb + r + 6]
+            P.Jst[r:r + 6] = J6
+            P.bst[r:r + 6] = b6
             r += 6
-        np.negative(h[u_rows], out=bu[nb:nb + P.r_st])
-        bl[nb:nb + P.r_st] = bu[nb:nb + P.r_st]
 
         # Tasks, rows of Jt v_dot ~ bt: CoM (rows 3:6 of M are m J_com), pelvis, swing feet.
         Jt, bt = P.Jt, P.bt
@@ -404,33 +562,17 @@ class WholeBodyQp:
                 bt[r + 3 + i] = (acc[i] + kp * (pos[i] - X[i][3]) + kd * (vel[i] - Vf[3 + i])
                                  - b6[3 + i])
             r += 6
-        if self.pelvis_is_base:  # the constant pelvis rows are on P.D; their target here
-            bt[3:6] *= g.w_pelvis
-        JtW = Jt.T * P.wt
-        np.add(JtW @ Jt, P.D, out=P.H[nb:, nb:])
-        fv = P.f[nb:]
-        np.matmul(JtW, bt, out=fv)
-        if self.pelvis_is_base:
-            fv[self.base_v:self.base_v + 3] += bt[3:6]
-        fv[a_rows] += g.w_posture * (g.posture_kp * (self.q0_act - q[self.q_idx])
-                                     - g.posture_kd * v[a_rows])
-        np.negative(fv, out=fv)
-
         ts = time.perf_counter()
-        m1 = P.m1
-        x, _, exitflag, _ = daqp.solve(P.H, P.f, A[:P.r_tq], bu[:m1], bl[:m1], P.sense[:m1])
-        tau_a = None
-        if exitflag >= 1:
-            x = np.asarray(x)
-            tau_a = A[r_tq:] @ x + h[a_rows]
-            if not (np.abs(tau_a) <= self.tau_max).all():
-                # A torque limit binds: the whole QP.
-                self.torque_resolves += 1
-                np.subtract(self.tau_max, h[a_rows], out=bu[m1:])
-                np.subtract(-self.tau_max, h[a_rows], out=bl[m1:])
-                x, _, exitflag, _ = daqp.solve(P.H, P.f, A, bu, bl, P.sense)
-                x = np.asarray(x)
-                tau_a = A[r_tq:] @ x + h[a_rows]
+        fast = _equality_qp(M, h, P.Jc, P.Jst, P.bst, Jt, P.wt, bt, P.D, q, v, self.act_q,
+                            self.act_rows, self.q0_act, self.unact_rows, float(g.w_posture),
+                            float(g.posture_kp), float(g.posture_kd), float(g.w_force),
+                            float(g.fz_min_stance), float(g.fz_max), float(g.friction),
+                            self.tau_max, P.Hvv, P.fv, P.x, P.tau_a)
+        if fast:
+            self.fast_solves += 1
+            x, tau_a, exitflag = P.x.copy(), P.tau_a.copy(), 1
+        else:
+            x, tau_a, exitflag = self._solve_daqp(P, M, h)
         solve_ms = (time.perf_counter() - ts) * 1e3
         ok = exitflag >= 1 and math.isfinite(float(x.sum()))
         if ok:
@@ -452,3 +594,31 @@ class WholeBodyQp:
             status = f"daqp exitflag {exitflag}"
         return WbcResult(u, tau_a, forces, bool(ok), status, solve_ms,
                          (time.perf_counter() - t0) * 1e3)
+
+    def _solve_daqp(self, P: _Pattern, M, h):
+        """The whole QP by DAQP (some inequality binds): first without the torque rows, then,
+        if a torque limit is broken, with them. Returns (x, tau_a, exitflag)."""
+        nb, A, bu, bl, r_st, r_tq, m1 = P.nb, P.A, P.bu, P.bl, P.r_st, P.r_tq, P.m1
+        u_rows, a_rows = self.u_idx, self.a_idx
+        P.H[nb:, nb:] = P.Hvv
+        P.f[nb:] = P.fv
+        JcT = P.Jc.T
+        A[:r_st, nb:] = M[u_rows]
+        A[r_tq:, nb:] = M[a_rows]
+        np.negative(JcT[u_rows], out=A[:r_st, :nb])
+        np.negative(JcT[a_rows], out=A[r_tq:, :nb])
+        A[r_st:P.r_fr, nb:] = P.Jst
+        np.negative(P.bst, out=bu[nb + r_st:nb + P.r_fr])
+        np.negative(h[u_rows], out=bu[nb:nb + r_st])
+        bl[nb:nb + P.r_fr] = bu[nb:nb + P.r_fr]
+        x, _, exitflag, _ = daqp.solve(P.H, P.f, A[:r_tq], bu[:m1], bl[:m1], P.sense[:m1])
+        x = np.asarray(x)
+        tau_a = A[r_tq:] @ x + h[a_rows]
+        if exitflag >= 1 and not (np.abs(tau_a) <= self.tau_max).all():
+            self.torque_resolves += 1  # a torque limit binds: the whole QP
+            np.subtract(self.tau_max, h[a_rows], out=bu[m1:])
+            np.subtract(-self.tau_max, h[a_rows], out=bl[m1:])
+            x, _, exitflag, _ = daqp.solve(P.H, P.f, A, bu, bl, P.sense)
+            x = np.asarray(x)
+            tau_a = A[r_tq:] @ x + h[a_rows]
+        return x, tau_a, exitflag
