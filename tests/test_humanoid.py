@@ -184,3 +184,135 @@ def test_humanoid_recovers_from_a_lateral_push_while_walking(runs):
     # The CoP may reach the sole's edge under the push but never leaves it (0.5 mm: the
     # contact spheres' rolling).
     assert np.nanmin(cop_margins(t, FootGeometry())) > -5e-4
+
+
+def _walk_state(plant, ctx, stance, seed):
+    """A standing pose with small random joint offsets and velocities (double support), or
+    the standing pose at rest with the swing foot held (single support), and references."""
+    hm.set_standing_pose(plant, ctx)
+    rng = np.random.default_rng(seed)
+    q = plant.GetPositions(ctx).copy()
+    single = len(stance) == 1
+    s = 0.0 if single else 1.0
+    q[7:] += s * rng.normal(scale=0.01, size=len(q) - 7)
+    v = s * rng.normal(scale=0.02, size=plant.num_velocities())
+    plant.SetPositions(ctx, q)
+    com = plant.CalcCenterOfMassPositionInWorld(ctx)
+    swing = {}
+    if single:
+        side = "right" if stance == ("left",) else "left"
+        X = plant.GetFrameByName(hm.SOLE_FRAMES[side]).CalcPoseInWorld(ctx)
+        swing[side] = (np.r_[X.translation(), 0.0] + rng.normal(scale=1e-4, size=4),
+                       np.zeros(4), np.zeros(4))
+    acc = np.zeros(3)
+    if len(stance) == 1:  # the CoM accelerating so that the CoP is under the stance sole
+        sole = plant.GetFrameByName(hm.SOLE_FRAMES[stance[0]]).CalcPoseInWorld(ctx).translation()
+        acc[:2] = 9.81 * (com[:2] - sole[:2]) / (com[2] - sole[2])
+    ref = WbcReferences(np.r_[com + s * rng.normal(scale=0.002, size=3),
+                              s * rng.normal(scale=0.01, size=3), acc],
+                        np.r_[0.02 * s, 0.01 * s, 0.0], stance, swing)
+    return q, v, ref
+
+
+@pytest.mark.parametrize("stance", [("left", "right"), ("left",), ("right",)])
+def test_equality_path_is_the_qp_solution_daqp_finds(robot, stance):
+    """Where no inequality binds, the compiled equality-constrained solve is the QP's solution:
+    DAQP on the whole QP (same cost and constraints) finds the same point."""
+    plant, ctx, qp = robot
+    checked = 0
+    for seed in range(12):
+        q, v, ref = _walk_state(plant, ctx, stance, seed)
+        before = qp.fast_solves
+        res = qp.solve(q, v, ref)
+        assert res.success
+        if qp.fast_solves == before:
+            continue  # an inequality binds at this state: DAQP gave the result
+        P = qp._pattern(ref.stance)
+        x_fast = P.x.copy()
+        M = plant.CalcMassMatrix(qp.context)
+        h = plant.CalcBiasTerm(qp.context) - plant.CalcGravityGeneralizedForces(qp.context)
+        x_daqp, tau_daqp, flag = qp._solve_daqp(P, M, h)
+        assert flag >= 1
+        np.testing.assert_allclose(res.tau, tau_daqp, rtol=0, atol=1e-6 * np.max(np.abs(tau_daqp)))
+        np.testing.assert_allclose(x_fast, x_daqp, rtol=0, atol=1e-5 * np.max(np.abs(x_daqp)))
+        checked += 1
+    assert checked >= 6
+
+
+def test_binding_torque_limit_goes_to_daqp_and_is_respected(robot):
+    """Tight torque limits: the equality solution breaks them, DAQP solves the whole QP and
+    the torques stay within the limits; the dynamics still hold."""
+    plant, ctx, qp = robot
+    q, v, ref = _walk_state(plant, ctx, ("left", "right"), 3)
+    free = qp.solve(q, v, ref)
+    saved = qp.tau_max.copy()
+    try:
+        qp.tau_max[:] = np.minimum(saved, 0.8 * np.abs(free.tau) + 0.5)
+        fast, resolves = qp.fast_solves, qp.torque_resolves
+        res = qp.solve(q, v, ref)
+        assert res.success and qp.fast_solves == fast and qp.torque_resolves == resolves + 1
+        assert np.all(np.abs(res.tau) <= qp.tau_max + 1e-6)
+        assert np.max(np.abs(res.tau) - qp.tau_max) > -1e-6  # some limit is active
+        f = res.forces
+        assert np.all(f[2] >= -1e-9)
+        assert np.all(np.abs(f[0]) <= qp.g.friction * f[2] + 1e-6)
+        # Newton-Euler of the floating base with these torques and forces: the QP's v_dot.
+        M = plant.CalcMassMatrix(qp.context)
+        h = plant.CalcBiasTerm(qp.context) - plant.CalcGravityGeneralizedForces(qp.context)
+        Jc = np.vstack([plant.CalcJacobianTranslationalVelocity(
+            qp.context, JacobianWrtVariable.kV, ft.frame, ft.points, plant.world_frame(),
+            plant.world_frame()) for ft in qp.feet])
+        vdot = np.linalg.solve(M, qp.B @ res.u + Jc.T @ f.T.reshape(-1) - h)
+        for foot in qp.feet:  # stance corners unaccelerated
+            J = plant.CalcJacobianTranslationalVelocity(
+                qp.context, JacobianWrtVariable.kV, foot.frame, foot.points, plant.world_frame(),
+                plant.world_frame())
+            b = plant.CalcBiasTranslationalAcceleration(
+                qp.context, JacobianWrtVariable.kV, foot.frame, foot.points, plant.world_frame(),
+                plant.world_frame())
+            assert np.max(np.abs((J @ vdot).reshape(3, -1, order="F") + b)) < 1e-3
+    finally:
+        qp.tau_max[:] = saved
+
+
+def test_binding_friction_goes_to_daqp_and_forces_stay_in_the_cones(robot):
+    """A large sideways CoM reference acceleration: the minimum-norm forces leave the
+    friction pyramids, DAQP solves, the forces are inside them."""
+    plant, ctx, qp = robot
+    q, v, ref = _walk_state(plant, ctx, ("left",), 5)
+    ref.com[6:9] = [0.0, 9.0, 0.0]
+    fast = qp.fast_solves
+    res = qp.solve(q, v, ref)
+    assert res.success and qp.fast_solves == fast
+    f = res.forces[:, :4]
+    mu = qp.g.friction
+    assert np.all(f[2] >= -1e-9)
+    assert np.all(np.abs(f[0]) <= mu * f[2] + 1e-6) and np.all(np.abs(f[1]) <= mu * f[2] + 1e-6)
+    assert np.max(np.abs(f[1]) - mu * f[2]) > -1e-6  # a pyramid face is active
+    assert np.max(np.abs(res.forces[:, 4:])) == 0.0  # the swing foot carries nothing
+
+
+def test_pelvis_push_switches_at_the_push_times():
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder as Builder
+
+    from vbdrake.control.experiment import PelvisPush
+
+    plant, _ = AddMultibodyPlantSceneGraph(Builder(), 0.001)
+    hm.add_humanoid(plant)
+    plant.Finalize()
+    s = load_scenario("humanoid-push", ["pushes=[{t: 0.0123, duration: 0.005, force: [3, -40]}]"])
+    b = Builder()
+    push = b.AddSystem(PelvisPush(plant, s))
+    sim = Simulator(b.Build())
+    sim.Initialize()
+    c = push.GetMyContextFromRoot(sim.get_context())
+    # Away from the switching instants: the held force is the schedule's, on both outputs
+    # (the push lasts from 0.0123 s to 0.0173 s).
+    for t, expected in [(0.01, (0.0, 0.0)), (0.0124, (3.0, -40.0)), (0.017, (3.0, -40.0)),
+                        (0.0174, (0.0, 0.0)), (0.03, (0.0, 0.0))]:
+        sim.AdvanceTo(t)
+        F = push.GetOutputPort("spatial_forces").Eval(c)[0].F_Bq_W.translational()
+        vec = push.GetOutputPort("force").Eval(c)
+        assert tuple(vec) == expected == tuple(push.force_at(t))
+        np.testing.assert_array_equal(F, [*expected, 0.0])
