@@ -105,8 +105,8 @@ def test_without_perception_the_robot_stubs_its_toe_on_the_board_and_falls(runs)
     i = np.searchsorted(t["t"], first["t"])
     toe = t[f"{first['side']}_sole_x"][i] + load_scenario("rough-unknown").walking.foot.length / 2
     assert abs(toe - back) < 0.05  # ... its toe on the board's near edge
-    assert m["fell"]  # ... and falls
-    assert m["landing_height_error_max_m"] >= board.size[2] - 1e-9  # planned flat, landed on it
+    assert m["fell"]  # ... and falls, after the stub (the run stops at the fall)
+    assert first["t"] < m["sim_time_s"] < load_scenario("rough-unknown").duration
 
 
 def test_rough_stairs_replay_draws_the_reconstruction_and_the_footsteps(tmp_path):
