@@ -284,6 +284,10 @@ def rough_metrics(scenario, table, context, built) -> dict:
     from vbdrake.control.experiment import humanoid_metrics
 
     m = humanoid_metrics(scenario, table, context, built)
+    # The measured CoP against the measured support (the soles in contact): an early contact
+    # puts a foot down while the plan still has it in the air, so the plan's polygon is not
+    # the support here.
+    m["zmp_margin_min_m"] = m["cop_margin_min_m"]
     landed = landed_footsteps(scenario, table, built, context)
     err = [abs(s["z_planned"] - s["z_true"]) for s in landed]
     stubs = built.systems["stubs"].events
