@@ -192,3 +192,16 @@ def test_landings_on_a_slope_take_its_height_and_tilt():
         last = [f for f in st.placed if f.side == side][-1]
         if st.swing is None or st.swing.side != side:
             assert r.tilts[side] == pytest.approx((last.roll, last.pitch))
+
+
+def test_fill_unknown_fills_only_unknown_cells_inside_the_polygon():
+    g = HeightGrid.flat((0.0, 1.0), (0.0, 1.0), 0.1, z=np.nan)
+    g.z[5, 5] = 0.3  # a known cell inside stays as it is
+    square = np.array([[0.72, 0.72], [0.28, 0.72], [0.28, 0.28], [0.72, 0.28]])  # ccw
+    f = g.fill_unknown(square, 0.1)
+    X, Y = np.meshgrid(g.x, g.y)
+    inside = (X > 0.28) & (X < 0.72) & (Y > 0.28) & (Y < 0.72)
+    assert np.all(f.z[inside & ~((X == g.x[5]) & (Y == g.y[5]))] == 0.1)
+    assert f.z[5, 5] == 0.3
+    assert np.all(np.isnan(f.z[~inside]))
+    assert np.isnan(g.z[3, 3])  # the original is unchanged

@@ -88,13 +88,17 @@ class HeightGrid:
 
     def fill_unknown(self, polygon: np.ndarray, z: float) -> "HeightGrid":
         """A copy with the unknown cells inside a convex polygon (ccw, (k, 2)) set to z."""
-        X, Y = np.meshgrid(self.x, self.y)
         P = np.asarray(polygon, float)
+        # Only the cells of the polygon's bounding box are tested.
+        i0, i1 = np.searchsorted(self.x, [P[:, 0].min(), P[:, 0].max()])
+        j0, j1 = np.searchsorted(self.y, [P[:, 1].min(), P[:, 1].max()])
+        X, Y = np.meshgrid(self.x[i0:i1], self.y[j0:j1])
         inside = np.ones(X.shape, bool)
         for a, b in zip(P, np.roll(P, -1, axis=0)):
             inside &= (b[0] - a[0]) * (Y - a[1]) - (b[1] - a[1]) * (X - a[0]) >= 0
         z_new = self.z.copy()
-        z_new[inside & ~np.isfinite(z_new)] = z
+        box = z_new[j0:j1, i0:i1]
+        box[inside & ~np.isfinite(box)] = z
         return HeightGrid(self.x, self.y, z_new)
 
 
@@ -148,12 +152,22 @@ class FootholdEvaluator:
         u = c[:, None] * du + s[:, None] * dv
         v = -s[:, None] * du + c[:, None] * dv
         w = known.astype(float)
-        D = np.stack([np.ones_like(u), u, v], axis=2) * w[:, :, None]  # (n, k, 3)
+        u, v = u * w, v * w
         hz = np.where(known, h, 0.0)
-        DtD = np.einsum("nki,nkj->nij", D, D) + 1e-12 * np.eye(3)
-        coef = np.linalg.solve(DtD, np.einsum("nki,nk->ni", D, hz)[:, :, None])[:, :, 0]
-        resid = np.abs(hz - np.einsum("nki,ni->nk", D, coef))
-        spread = np.where(known, resid, 0.0).max(axis=1)
+        # Normal equations: sums over the known cells of [1, u, v]^T [1, u, v] and of h [1, u, v].
+        su, sv = u.sum(1), v.sum(1)
+        DtD = np.empty((len(x), 3, 3))
+        DtD[:, 0, 0] = w.sum(1)
+        DtD[:, 0, 1] = DtD[:, 1, 0] = su
+        DtD[:, 0, 2] = DtD[:, 2, 0] = sv
+        DtD[:, 1, 1] = (u * u).sum(1)
+        DtD[:, 1, 2] = DtD[:, 2, 1] = (u * v).sum(1)
+        DtD[:, 2, 2] = (v * v).sum(1)
+        DtD += 1e-12 * np.eye(3)
+        rhs = np.stack([hz.sum(1), (hz * u).sum(1), (hz * v).sum(1)], axis=1)
+        coef = np.linalg.solve(DtD, rhs[:, :, None])[:, :, 0]
+        fit = coef[:, :1] * w + coef[:, 1:2] * u + coef[:, 2:3] * v
+        spread = np.abs(hz - fit).max(axis=1)  # zero on the unknown cells
         p = self.params
         out = []
         for n in range(len(x)):
