@@ -82,7 +82,7 @@ def breakdown(duration: float, period: float) -> None:
     from vbdrake.control import wbc as cw
     from vbdrake.locomotion import systems as ls
 
-    acc, calls, stack = {}, {}, []
+    acc, calls, per_call, stack = {}, {}, {}, []
     pc = time.perf_counter
 
     def wrap(name, fn):
@@ -97,6 +97,7 @@ def breakdown(duration: float, period: float) -> None:
                 child = stack.pop()
                 acc[name] = acc.get(name, 0.0) + el - child
                 calls[name] = calls.get(name, 0) + 1
+                per_call.setdefault(name, []).append(el - child)
                 if stack:
                     stack[-1] += el
         return w
@@ -121,6 +122,8 @@ def breakdown(duration: float, period: float) -> None:
            "_calc_right", "_calc_swing", "_calc_support_pose", "_calc_footsteps"])
     daqp_solve = cw.daqp.solve
     cw.daqp = type("daqp_timed", (), {"solve": staticmethod(wrap("daqp.solve", daqp_solve))})
+    kernel = cw._equality_qp
+    cw._equality_qp = wrap("WholeBodyQp kernel (cost, equality-constrained solve)", kernel)
     # The torques the plant applied, to replay them: the plant's step at t_k reads the
     # actuation held before the controller's update at t_k.
     applied = []
@@ -142,6 +145,7 @@ def breakdown(duration: float, period: float) -> None:
         for cls, n, fn in saved:
             setattr(cls, n, fn)
         cw.daqp = __import__("daqp")
+        cw._equality_qp = kernel
     wall, n_ms = m["wall_s"], m["sim_time_s"] * 1e3
 
     # The plant step alone on the same torques.
@@ -167,17 +171,21 @@ def breakdown(duration: float, period: float) -> None:
     x_end = plant.GetPositions(plant.GetMyContextFromRoot(sim.get_context()))
 
     print(f"  where a simulated ms goes (controller at {period * 1e3:.0f} ms, {duration} s "
-          f"simulated, RTF {m['rtf']:.2f} with the timing wrappers, load {load():.2f}):")
+          f"simulated, RTF {m['rtf']:.2f} with the timing wrappers, load {load():.2f}); per "
+          f"callback its exclusive time per simulated ms (the mean, with the preemptions a "
+          f"shared machine adds), its calls per ms, and the median of one call (without "
+          f"them):")
     py = 0.0
     for k, v in sorted(acc.items(), key=lambda kv: -kv[1]):
-        print(f"    {k:45s} {v / n_ms * 1e6:7.1f} us   ({calls[k] / n_ms:5.2f} calls)")
+        print(f"    {k[:52]:52s} {v / n_ms * 1e6:7.1f} us  {calls[k] / n_ms:5.2f} calls, "
+              f"median {np.median(per_call[k]) * 1e6:6.1f} us")
         py += v
-    print(f"    {'Python callbacks, total':45s} {py / n_ms * 1e6:7.1f} us")
-    print(f"    {'plant step alone (torques replayed)':45s} {plant_wall / n_ms * 1e6:7.1f} us"
-          f"   (replay ends {x_end[4]:.3f} m forward, pelvis z {x_end[6]:.3f})")
+    print(f"    {'Python callbacks, total':52s} {py / n_ms * 1e6:7.1f} us")
+    print(f"    {'plant step alone (torques replayed)':52s} {plant_wall / n_ms * 1e6:7.1f} us"
+          f"  (the replay ends {x_end[4]:.3f} m forward, pelvis z {x_end[6]:.3f})")
     rest = wall - py - plant_wall
-    print(f"    {'the rest: framework, loggers, wrappers':45s} {rest / n_ms * 1e6:7.1f} us")
-    print(f"    {'total':45s} {wall / n_ms * 1e6:7.1f} us")
+    print(f"    {'the rest: framework, loggers, wrappers':52s} {rest / n_ms * 1e6:7.1f} us")
+    print(f"    {'total':52s} {wall / n_ms * 1e6:7.1f} us")
 
 
 def main(argv=None) -> int:

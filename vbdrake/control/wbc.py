@@ -436,6 +436,19 @@ class WholeBodyQp:
         self.fast_solves = 0  # ticks solved without DAQP (no inequality binds)
         self._patterns = {}
         self._check_shortcuts()
+        self._warm_up()
+
+    def _warm_up(self):
+        """One solve at the nominal pose, all feet in support: the compiled kernel is built
+        (first run after a change of the code, a few seconds) or loaded from numba's disk
+        cache (a few tenths of a second) here, not at the first control tick."""
+        q, v = self.nominal_q.copy(), np.zeros(self.nv)
+        self._set_state(q, v)
+        ref = WbcReferences(np.r_[self.com(), np.zeros(6)], np.zeros(3),
+                            tuple(f.name for f in self.feet), {})
+        self.solve(q, v, ref)
+        self.failures = self.fast_solves = self.torque_resolves = 0
+        self.last_u = np.zeros(self.plant.num_actuators())
 
     def _check_shortcuts(self):
         """Exact identities of a floating base whose twist is in world, checked once on a
