@@ -4,8 +4,9 @@
 [--peer DIR] [--no-breakdown]`` runs the humanoid-walk scenario (0.2 m/s forward, no
 Meshcat, no plots) with the controller at each period, each run in a fresh process, and
 prints per period the medians over ``--reps`` runs of the real-time factor (simulated s per
-wall s), the controller tick (median, p95 of the run: kinematics, QP assembly and DAQP) and
-DAQP alone, with the load average around each run. Targets (issue 3): RTF >= 1.0 with the
+wall s), the controller tick (median, p95 of the run: kinematics, QP and its solve) and the
+solve alone (the compiled equality-constrained solve, or DAQP when an inequality binds), with
+the load average around each run. Targets (issue 3): RTF >= 1.0 with the
 controller at 1 ms, >= 1.5 at 2 ms, on this 2-core machine.
 
 ``--peer DIR``: another source tree of vbdrake (for instance ``git archive <rev> | tar -x -C
@@ -48,7 +49,7 @@ def run_once(duration: float, period: float) -> dict:
     with tempfile.TemporaryDirectory() as d:
         m = run_scenario(s, d, progress=False, plots=False)
     return {"rtf": m["rtf"], "tick_med": m["wbc_tick_ms"]["median"],
-            "tick_p95": m["wbc_tick_ms"]["p95"], "daqp_med": m["wbc_solve_ms_median"],
+            "tick_p95": m["wbc_tick_ms"]["p95"], "solve_med": m["wbc_solve_ms_median"],
             "fell": m["fell"], "distance": m["distance_m"],
             "com_rms": m["com_tracking_rms_m"], "failures": m["wbc_failures"]}
 
@@ -205,7 +206,7 @@ def main(argv=None) -> int:
           f"{os.cpu_count()} cores")
     trees = [("this tree", None)] + ([(f"peer {args.peer}", args.peer)] if args.peer else [])
     print(f"{'controller':>10s} {'tree':>28s} {'RTF':>6s} {'target':>7s} {'tick med ms':>12s} "
-          f"{'tick p95 ms':>12s} {'daqp med ms':>12s} {'load':>5s} {'fell':>5s} {'distance m':>11s}")
+          f"{'tick p95 ms':>12s} {'solve med ms':>12s} {'load':>5s} {'fell':>5s} {'distance m':>11s}")
     for period in args.periods:
         runs = {name: [] for name, _ in trees}
         for rep in range(args.reps):
@@ -220,7 +221,7 @@ def main(argv=None) -> int:
             print(f"{period * 1e3:8.0f} ms {name[-28:]:>28s} {med[name]:6.2f} {'>= ' + str(target):>7s} "
                   f"{np.median([x['tick_med'] for x in r]):12.3f} "
                   f"{np.median([x['tick_p95'] for x in r]):12.3f} "
-                  f"{np.median([x['daqp_med'] for x in r]):12.3f} "
+                  f"{np.median([x['solve_med'] for x in r]):12.3f} "
                   f"{np.median([x['load'] for x in r]):5.2f} "
                   f"{str(any(x['fell'] for x in r)):>5s} {np.median([x['distance'] for x in r]):11.3f}")
             each = ", ".join("{:.2f}".format(x["rtf"]) for x in r)
