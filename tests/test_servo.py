@@ -104,3 +104,102 @@ def test_ibvs_velocity_decreases_the_error():
     np.testing.assert_allclose(rate, -0.5, rtol=0.02)
     np.testing.assert_allclose(pose, [2.0, 1.0], atol=1e-3)
     assert abs(yaw) < 1e-3
+
+
+def test_mean_velocity_limit_bounds_the_displacement_over_each_window():
+    """MeanVelocityLimit's rows are (c(j + w) - c(j)) . axis of the trunk, c(0) the CoM now:
+    checked against the CoM integrated jerk by jerk, and a plan is inside iff its mean speed
+    over every window is within the bound."""
+    from vbdrake.locomotion.cart_table import integrate_jerk, prediction_matrices
+    from vbdrake.locomotion.herdt import HorizonProblem, MeanVelocityLimit
+
+    p = WalkingParameters()
+    N, m, T = p.horizon, 2, p.sampling_period
+    pm = prediction_matrices(T, N, p.com_height, p.gravity)
+    rng = np.random.default_rng(3)
+    cx, cy = np.array([0.3, 0.25, 0.1]), np.array([-0.1, 0.05, -0.2])
+    yaw = np.linspace(0.1, 0.4, N)
+    pb = HorizonProblem(p, pm, 0.0, cx, cy, None, {}, np.zeros(3), yaw, np.zeros(m), m=m)
+    lim = MeanVelocityLimit(0.3, 0.2, 8, 16)
+    A, lo, hi = lim.matrices(pb)
+    x = np.zeros(pb.n)
+    x[pb.jx], x[pb.jy] = rng.normal(size=N), rng.normal(size=N)
+    X, Y = [cx[0]], [cy[0]]
+    sx, sy = cx.copy(), cy.copy()
+    for j in range(N):
+        sx, sy = integrate_jerk(sx, x[pb.jx][j], T), integrate_jerk(sy, x[pb.jy][j], T)
+        X.append(sx[0]); Y.append(sy[0])
+    X, Y = np.array(X), np.array(Y)
+    expect = []
+    for w, (a, b) in ((8, (np.cos, np.sin)), (16, (lambda t: -np.sin(t), np.cos))):
+        j0 = np.arange(N - w + 1)
+        th = yaw[j0 + w - 1]
+        expect += list(a(th) * (X[j0 + w] - X[j0]) + b(th) * (Y[j0 + w] - Y[j0]))
+    r = 0.5 * (lo + hi)  # the bounds are -lim - r and lim - r
+    np.testing.assert_allclose(A @ x - r, expect, atol=1e-12)
+    half = 0.5 * (hi - lo)
+    np.testing.assert_allclose(half[:N - 7], 0.3 * 8 * T)
+    np.testing.assert_allclose(half[N - 7:], 0.2 * 16 * T)
+
+
+def test_rotated_features_are_those_of_the_rotated_camera():
+    """rotate_features: the features a camera turned about its optical centre sees (exact)."""
+    from vbdrake.vision.servo import rot_z, rotate_features
+
+    R_A, p = camera_pose((0.2, -0.1), 0.05, CAM, H)
+    # B: the same centre, pitched 3 deg more and rolled 2 deg.
+    c, s = np.cos(np.radians(3.0)), np.sin(np.radians(3.0))
+    Rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    R_B = R_A @ Rx @ rot_z(np.radians(2.0))
+    sA, ZA = project(CORNERS, R_A, p)
+    sB, ZB = project(CORNERS, R_B, p)
+    s2, Z2 = rotate_features(sA, ZA, R_B.T @ R_A)
+    np.testing.assert_allclose(s2, sB, atol=1e-12)
+    np.testing.assert_allclose(Z2, ZB, atol=1e-12)
+
+
+def test_ibvs_with_the_desired_interaction_matrix_converges_and_is_well_conditioned():
+    """L_e^ = L(s*, Z*) (Dune et al.'s decoupled scheme here): the planar IBVS still converges
+    from 2 m away, and L G at the goal is ten times better conditioned than at the start, where
+    lateral motion and yaw are nearly indistinguishable."""
+    from vbdrake.vision.servo import interaction_estimate
+
+    s_star, Z_star = project(CORNERS, *camera_pose((2.0, 0.5), 0.0, CAM, H))
+    pose, yaw = np.zeros(2), 0.0
+    s0, Z0 = project(CORNERS, *camera_pose(pose, yaw, CAM, H))
+    sv0 = np.linalg.svd(interaction_estimate("current", s0, Z0, s_star, Z_star, CAM),
+                        compute_uv=False)
+    sv1 = np.linalg.svd(interaction_estimate("desired", s0, Z0, s_star, Z_star, CAM),
+                        compute_uv=False)
+    assert sv1[-1] > 3.0 * sv0[-1]
+    LG = interaction_estimate("desired", s0, Z0, s_star, Z_star, CAM)
+    for _ in range(600):
+        s, Z = project(CORNERS, *camera_pose(pose, yaw, CAM, H))
+        v = ibvs_planar_velocity(s, Z, s_star, CAM, gain=1.0, LG=LG)
+        c, sn = np.cos(yaw), np.sin(yaw)
+        pose = pose + 0.05 * np.array([c * v[0] - sn * v[1], sn * v[0] + c * v[1]])
+        yaw += 0.05 * v[2]
+    np.testing.assert_allclose(pose, [2.0, 0.5], atol=1e-3)
+    assert abs(yaw) < 1e-3
+    with pytest.raises(ValueError, match="current, desired or mean"):
+        interaction_estimate("other", s0, Z0, s_star, Z_star, CAM)
+
+
+def test_convergence_is_when_the_error_comes_below_to_stay():
+    """steps_to_converge counts the landings until the error is below the threshold for good;
+    a dip below that does not last counts only as first_below; ending above is not converged."""
+    from vbdrake.vision.servo_experiment import convergence
+
+    t = np.arange(0.0, 10.0, 0.5)
+    err = np.array([0.5, 0.4, 0.3, 0.1, 0.01, 0.05, 0.03, 0.015, 0.01, 0.01] + [0.005] * 10)
+    vis = np.ones_like(t, bool)
+    vis[9] = False  # a lost frame does not interrupt the stretch
+    landings = [1.5, 2.3, 3.1, 3.9, 4.7]
+    c = convergence(t, err, vis, 0.02, landings)
+    assert c["converged"] and c["converged_at_s"] == 3.5
+    assert c["steps_to_converge"] == 3 and c["first_below_s"] == 2.0
+    assert c["steps_to_first_below"] == 1 and c["steps_to_stop"] == 5
+    err2 = err.copy()
+    err2[-1] = 0.03
+    c2 = convergence(t, err2, vis, 0.02, landings)
+    assert not c2["converged"] and c2["steps_to_converge"] is None

@@ -389,6 +389,60 @@ class ComVelocityLimit:
         return A, -lim - r0, lim - r0
 
 
+class MeanVelocityLimit:
+    """The walking speed bounded: the CoM's mean velocity in the trunk frame over every window
+    of the horizon one oscillation period long, a step forward and two steps (the sway period)
+    sideways: |c(j + w) - c(j)| <= v_max w T, c(0) the CoM now (the thesis's maximal
+    velocities, ch. 4.4.4).
+
+    Why the mean and not the instantaneous velocity (:class:`ComVelocityLimit`): within a step
+    the CoM is slowest over the stance foot and fastest at the exchange of support, and its
+    lateral velocity changes sign every step. A bound on the instantaneous velocity caps the
+    walking speed well below the bound, and near it the QP becomes infeasible: late in a single
+    support the CoM is ahead of the stance foot, no ZMP inside the sole can slow it down, and the
+    measured velocity (which between samples overshoots the plan's) exceeds the bound it is held
+    to two samples later. The mean over the period is what the footsteps carry and what a
+    velocity reference (the decoupled scheme's) means.
+
+    An infinite bound drops that axis. Sideways a mean bound is not enough on its own: over
+    two steps it lets the first throw the CoM out faster than the next foot, which cannot
+    cross the stance leg, can catch (vs-coupled fell at 1.6 s); the visual servo keeps the
+    instantaneous lateral bound there.
+    """
+
+    name = "mean_velocity_limit"
+
+    def __init__(self, vx_max: float, vy_max: float, forward_window: int, lateral_window: int):
+        self.vx_max, self.vy_max = vx_max, vy_max
+        self.windows = (forward_window, lateral_window)
+
+    def matrices(self, pb: HorizonProblem):
+        Mx, rx, My, ry = pb.com_position_map()
+        N, n = pb.N, pb.n
+        # Samples 0..N: row 0 is the CoM now (constant).
+        Px = np.vstack([np.zeros((1, n)), Mx]); px = np.r_[pb.c_hat_x[0], rx]
+        Py = np.vstack([np.zeros((1, n)), My]); py = np.r_[pb.c_hat_y[0], ry]
+        T = pb.params.sampling_period
+        rows, lo, hi = [], [], []
+        for axis, (w, vmax) in enumerate(zip(self.windows, (self.vx_max, self.vy_max))):
+            if not math.isfinite(vmax):  # no limit on this axis
+                continue
+            w = min(max(int(w), 1), N)
+            j0 = np.arange(0, N - w + 1)
+            j1 = j0 + w
+            th = pb.trunk_yaw[j1 - 1]  # the trunk's yaw at the window's end
+            c, s = np.cos(th), np.sin(th)
+            if axis == 0:  # forward: c dx + s dy
+                a, b = c, s
+            else:  # lateral: -s dx + c dy
+                a, b = -s, c
+            A = a[:, None] * (Px[j1] - Px[j0]) + b[:, None] * (Py[j1] - Py[j0])
+            r = a * (px[j1] - px[j0]) + b * (py[j1] - py[j0])
+            lim = vmax * w * T
+            rows.append(A); lo.append(-lim - r); hi.append(lim - r)
+        return np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
+
+
 # ----------------------------------------------------------------------------------------
 # The orientation QP (Herdt 2010b; thesis eq. 4.17-4.19)
 # ----------------------------------------------------------------------------------------

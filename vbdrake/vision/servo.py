@@ -48,6 +48,15 @@ def back_project(s: np.ndarray, Z: np.ndarray, R_WC, p_WC) -> np.ndarray:
     return p_WC + p_C @ R_WC.T
 
 
+def rotate_features(s: np.ndarray, Z: np.ndarray, R_BA: np.ndarray):
+    """The features (k, 2) and depths (k,) that a camera B at the same optical centre as the
+    camera A that measured (s, Z) would see, R_BA the rotation of A in B: exact for a pure
+    rotation, p_B = R_BA p_A with p_A = Z (s, 1)."""
+    s = np.atleast_2d(np.asarray(s, float))
+    p_B = (np.column_stack([s, np.ones(len(s))]) * np.asarray(Z, float)[:, None]) @ R_BA.T
+    return p_B[:, :2] / p_B[:, 2:3], p_B[:, 2]
+
+
 def interaction_matrix(s: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """L (2k, 6) with s_dot = L (v_c, w_c), camera twist in the camera frame (point features)."""
     s = np.atleast_2d(s)
@@ -116,14 +125,31 @@ def image_bounds(cam: CameraParameters, margin_px: float = 20.0):
 
 
 def ibvs_planar_velocity(s, Z, s_star, cam: CameraParameters, gain: float,
-                         correction=None) -> np.ndarray:
+                         correction=None, LG=None) -> np.ndarray:
     """Dune et al.'s IBVS law restricted to the planar twist (vx, vy, wz) of the robot:
-    v = -lambda (L G)^+ (e - correction) (eq. 4.5 with cV_m as G)."""
+    v = -lambda (L G)^+ (e - correction) (eq. 4.5 with cV_m as G). ``LG``: the estimate
+    L_e^ G to use (default: L at the current features s and depths Z)."""
     e = (np.asarray(s, float) - np.asarray(s_star, float)).reshape(-1)
     if correction is not None:
         e = e - correction
-    LG = interaction_matrix(np.reshape(s, (-1, 2)), Z) @ planar_twist_map(cam)
+    if LG is None:
+        LG = interaction_matrix(np.reshape(s, (-1, 2)), Z) @ planar_twist_map(cam)
     return -gain * np.linalg.pinv(LG) @ e
+
+
+def interaction_estimate(kind: str, s, Z, s_star, Z_star, cam: CameraParameters) -> np.ndarray:
+    """L_e^ G (8, 3), the interaction matrix estimate of the IBVS law (Chaumette and
+    Hutchinson 2006, sec. V): ``current`` L(s, Z); ``desired`` L(s*, Z*), constant;
+    ``mean`` (L(s, Z) + L(s*, Z*)) / 2."""
+    G = planar_twist_map(cam)
+    if kind == "desired":
+        return interaction_matrix(np.reshape(s_star, (-1, 2)), Z_star) @ G
+    cur = interaction_matrix(np.reshape(s, (-1, 2)), Z) @ G
+    if kind == "current":
+        return cur
+    if kind == "mean":
+        return 0.5 * (cur + interaction_matrix(np.reshape(s_star, (-1, 2)), Z_star) @ G)
+    raise ValueError(f"interaction estimate must be current, desired or mean, got {kind!r}")
 
 
 # ----------------------------------------------------------------------------------------

@@ -6,18 +6,38 @@ import math
 
 @dc.dataclass
 class ServoConfig:
-    scheme: str = "coupled"  # coupled (features in the MPC) | decoupled (Dune et al.)
+    scheme: str = "coupled"  # coupled (features in the MPC) | decoupled (Dune et al.) | compare
+    robot: str = "reduced"  # reduced (cart-table + camera body) | humanoid (MultibodyPlant, WBC)
     goal: list[float] = dc.field(default_factory=lambda: [2.0, 1.0, 0.0])  # x, y, yaw: s* seen from here
     poster_center: list[float] = dc.field(default_factory=lambda: [4.0, 0.5, 0.3])
     poster_yaw: float = math.pi  # the poster faces -x
     poster_size: float = 0.30
     visual_weight: float = 0.1  # beta of the visual term (eq. 4.17)
-    damping_weight: float = 0.04  # velocity term towards zero while servoing
+    # A velocity term towards zero while servoing. Eq. 4.17 has none, and straight ahead
+    # (vs-compare) none is needed; towards a goal to the side (vs-coupled) the visual term alone
+    # pulls the CoM sideways at every sample, also during the step that must first sway it the
+    # other way, and the QP goes infeasible in the first steps (the robot falls). 0.04: the
+    # least of 0, 0.02, 0.04 with which vs-coupled converges. Its price: the robot
+    # approaches the goal as a first-order lag (vs-compare: 23 steps instead of 14).
+    damping_weight: float = 0.04
+    standing_damping: float = 0.1  # velocity term with the visual one in the final double support
     ramp: float = 1.6  # s over which the visual weight rises from zero
-    vx_max: float = 0.3  # m/s, forward CoM velocity bound (trunk frame)
-    vy_max: float = 0.35  # m/s, lateral
+    # Walking speed limits. Forward, both schemes: 0.3 m/s mean over a step (0.24 m per 0.8 s
+    # step, under the 0.28 m reach), the coupled MPC's MeanVelocityLimit and the clip of the
+    # decoupled reference. Sideways the mean is bounded by the reach (the feet 0.2-0.4 m apart:
+    # 0.2 m per two steps, 0.125 m/s); the coupled MPC bounds the instantaneous lateral
+    # velocity (the sway peaks at about 0.25 m/s) by vy_max, the decoupled reference is
+    # clipped to the mean vy_mean_max.
+    vx_max: float = 0.3  # m/s, forward mean (trunk frame)
+    vy_max: float = 0.35  # m/s, lateral, instantaneous (coupled)
+    vy_mean_max: float = 0.15  # m/s, lateral mean (the decoupled reference)
+    wz_max: float = 0.3  # rad/s, the decoupled reference's yaw rate
     image_constraints: bool = True  # eq. 4.21: predicted features stay in the image
     converged_error: float = 0.02  # feature-error norm (normalized coordinates) to stop
     camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)
-    decoupled_gain: float = 0.5  # lambda of the decoupled IBVS law (eq. 4.5)
+    # lambda of the decoupled IBVS law (eq. 4.5): the fastest to converge (error below the
+    # threshold to the end) of 0.5, 0.75, 1.0, 1.5 on vs-compare (21 steps; 0.5 and 0.75 had not
+    # converged after 30 s, 1.5 took 29 steps)
+    decoupled_gain: float = 1.0
+    decoupled_interaction: str = "desired"  # L_e^ of eq. 4.5: desired | current | mean
     occlusions: list[list[float]] = dc.field(default_factory=list)  # [[t0, t1], ...] target hidden

@@ -32,8 +32,8 @@ from vbdrake.vision.features import (
     detect_corners,
     features_from_corners,
 )
-from vbdrake.vision.servo import camera_pose, project
-from vbdrake.vision.servo_systems import HeadCamera, VisualServoGenerator
+from vbdrake.vision.servo import camera_pose, project, rot_z, rotate_features
+from vbdrake.vision.servo_systems import FeatureStabilizer, HeadCamera, VisualServoGenerator
 
 RENDERER = "vtk"
 
@@ -47,8 +47,9 @@ def _core(cam: CameraParameters):
                             ClippingRange(0.05, 30.0), RigidTransform())
 
 
-def desired_features(scenario, cam: CameraParameters) -> np.ndarray:
-    """s*: the features the detector finds in the image rendered from the goal pose."""
+def desired_features(scenario, cam: CameraParameters, with_depths: bool = False):
+    """s*: the features the detector finds in the image rendered from the goal pose (and their
+    depths Z* by PnP with ``with_depths``)."""
     cfg = scenario.servo
     b = DiagramBuilder()
     sg = b.AddSystem(SceneGraph())
@@ -67,29 +68,29 @@ def desired_features(scenario, cam: CameraParameters) -> np.ndarray:
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
         raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
-    s, _ = features_from_corners(corners, cam, poster.marker_size)
-    return s
+    s, Z = features_from_corners(corners, cam, poster.marker_size)
+    return (s, Z) if with_depths else s
 
 
 def build(scenario, meshcat=None) -> BuiltDiagram:
+    if scenario.servo.robot == "humanoid":
+        return build_humanoid(scenario, meshcat)
+    if scenario.servo.robot != "reduced":
+        raise ValueError(f"servo.robot must be reduced or humanoid, got {scenario.servo.robot!r}")
     cfg = scenario.servo
     cam = CameraParameters()
     params = scenario.walking
     poster = poster_of(cfg)
-    s_star = desired_features(scenario, cam)
+    s_star, Z_star = desired_features(scenario, cam, with_depths=True)
     if cfg.scheme not in ("coupled", "decoupled"):
         raise ValueError(f"servo.scheme must be coupled, decoupled or compare, got {cfg.scheme!r}")
     decoupled = cfg.scheme == "decoupled"
     from vbdrake.locomotion.systems import WalkingPatternGenerator
     from vbdrake.vision.servo_systems import DecoupledVisualServo
 
-    gen = WalkingPatternGenerator(params, initial_com_xy=scenario.initial_com,
-                                  initial_yaw=scenario.initial_yaw) if decoupled else VisualServoGenerator(
-        params, cam, s_star, visual_weight=cfg.visual_weight, damping_weight=cfg.damping_weight,
-        ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
-        image_constraints=cfg.image_constraints, converged_error=cfg.converged_error,
-        marker_size=poster.marker_size, initial_com_xy=scenario.initial_com,
-        initial_yaw=scenario.initial_yaw)
+    gen = (WalkingPatternGenerator(params, initial_com_xy=scenario.initial_com,
+                                   initial_yaw=scenario.initial_yaw) if decoupled
+           else _coupled_generator(scenario, cam, s_star, poster))
 
     def customize(builder, built):
         from vbdrake.vision.features import FeatureEstimator
@@ -118,10 +119,13 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
         if decoupled:
             dune = builder.AddNamedSystem("decoupled_servo", DecoupledVisualServo(
                 cam, s_star, gain=cfg.decoupled_gain, period=cfg.camera_period,
-                sway_period=2 * params.step_period, converged_error=cfg.converged_error))
+                sway_period=2 * params.step_period, converged_error=cfg.converged_error,
+                v_max=(cfg.vx_max, cfg.vy_mean_max, cfg.wz_max), Z_star=Z_star,
+                interaction=cfg.decoupled_interaction))
             builder.Connect(est.get_output_port(), dune.GetInputPort("features"))
             builder.Connect(built.plant.GetOutputPort("com_state"), dune.GetInputPort("com_state"))
             builder.Connect(gen.GetOutputPort("trunk_yaw"), dune.GetInputPort("trunk_yaw"))
+            builder.Connect(gen.GetOutputPort("support_phase"), dune.GetInputPort("support_phase"))
             builder.Connect(dune.get_output_port(), gen.get_reference_velocity_input_port())
             built.loggers["ref"] = LogVectorOutput(dune.get_output_port(), builder,
                                                    scenario.control_period)
@@ -156,6 +160,184 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     return built
 
 
+def _coupled_generator(scenario, cam, s_star, poster):
+    cfg = scenario.servo
+    return VisualServoGenerator(
+        scenario.walking, cam, s_star, visual_weight=cfg.visual_weight,
+        damping_weight=cfg.damping_weight, ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
+        standing_damping=cfg.standing_damping, image_constraints=cfg.image_constraints,
+        converged_error=cfg.converged_error, marker_size=poster.marker_size,
+        initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
+
+
+def _head_camera(builder, plant, scene_graph, cam: CameraParameters):
+    """An RgbdSensor at the humanoid's left camera frame on its head, with the servo camera's
+    intrinsics (those the FeatureEstimator normalizes with)."""
+    from vbdrake.control import humanoid_model as hm
+
+    head = plant.GetBodyByName(hm.HEAD)
+    X_HC = plant.GetFrameByName(hm.LEFT_CAMERA).GetFixedPoseInBodyFrame()
+    core = _core(cam)
+    sensor = builder.AddNamedSystem("camera", RgbdSensor(
+        plant.GetBodyFrameIdOrThrow(head.index()), X_HC, ColorRenderCamera(core, False),
+        DepthRenderCamera(core, DepthRange(0.06, 29.0))))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    return sensor
+
+
+def _humanoid_scene(scenario, builder, poster):
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
+    from vbdrake.control import humanoid_model as hm
+
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=scenario.humanoid.plant_time_step, discrete_contact_approximation="lagged"),
+        builder)
+    hm.add_humanoid(plant)
+    hm.add_ground(plant)
+    plant.Finalize()
+    plant.set_name("plant")
+    sg.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    add_poster(sg, poster)
+    return plant, sg
+
+
+def humanoid_desired_features(scenario, cam: CameraParameters):
+    """(s*, Z*): what the humanoid's head camera sees standing at the goal pose."""
+    from vbdrake.control import humanoid_model as hm
+
+    cfg = scenario.servo
+    poster = poster_of(cfg)
+    b = DiagramBuilder()
+    plant, sg = _humanoid_scene(scenario, b, poster)
+    sensor = _head_camera(b, plant, sg, cam)
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    plant_ctx = plant.GetMyContextFromRoot(ctx)
+    hm.set_standing_pose(plant, plant_ctx, *cfg.goal)
+    rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
+    corners = detect_corners(rgb, poster.marker_id)
+    if corners is None:
+        raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
+    s, Z = features_from_corners(corners, cam, poster.marker_size)
+    # As the FeatureStabilizer presents the measured ones: in the model camera's orientation.
+    R_WA = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(plant_ctx).rotation().matrix()
+    R_WB = rot_z(cfg.goal[2]) @ cam.R_MC()
+    return rotate_features(s, Z, R_WB.T @ R_WA)
+
+
+def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
+    """Coupled servoing on the walking humanoid: MultibodyPlant + SceneGraph (the poster
+    rendered by RenderEngineVtk) -> an RgbdSensor on the head -> FeatureEstimator ->
+    VisualServoGenerator (closed loop on the estimated CoM) -> WholeBodyController -> plant;
+    the humanoid kind's estimators, push and loggers (vbdrake.control.experiment)."""
+    from vbdrake.control import humanoid_model as hm
+    from vbdrake.control.experiment import PelvisPush, SolePoses, humanoid_metrics
+    from vbdrake.control.systems import (
+        CenterOfMassEstimator,
+        FootForceEstimator,
+        WholeBodyController,
+    )
+    from vbdrake.scenarios import _zoh_source, standard_loggers
+    from vbdrake.terrain.experiment import humanoid_columns
+    from vbdrake.terrain.systems import CameraPoses
+    from vbdrake.vision.features import FeatureEstimator
+
+    cfg = scenario.servo
+    if cfg.scheme != "coupled":
+        raise ValueError(f"servo.robot humanoid runs the coupled scheme, got {cfg.scheme!r}")
+    cam = CameraParameters()
+    params = scenario.walking
+    poster = poster_of(cfg)
+    s_star, Z_star = humanoid_desired_features(scenario, cam)
+    dt = scenario.control_period
+    builder = DiagramBuilder()
+    plant, sg = _humanoid_scene(scenario, builder, poster)
+    ctx0 = plant.CreateDefaultContext()
+    hm.set_standing_pose(plant, ctx0, *scenario.initial_com, scenario.initial_yaw)
+    q0 = plant.GetPositions(ctx0)
+
+    gen = builder.AddNamedSystem("pattern_generator", _coupled_generator(scenario, cam, s_star,
+                                                                         poster))
+    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
+        plant, params.foot, control_period=scenario.humanoid.controller_period, nominal_q=q0))
+    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
+    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
+    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
+    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
+    cams = builder.AddNamedSystem("camera_pose", CameraPoses(plant))
+    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([0.0], [np.zeros(3)]))
+    state = plant.get_state_output_port()
+    for sys_ in (com_est, soles, cams):
+        builder.Connect(state, sys_.get_input_port())
+    builder.Connect(state, wbc.GetInputPort("estimated_state"))
+    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
+    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
+    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
+    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference"):
+        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
+    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
+    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    sensor = _head_camera(builder, plant, sg, cam)
+    est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
+        cam, poster, period=cfg.camera_period))
+    builder.Connect(sensor.color_image_output_port(), est.get_input_port())
+    stab = builder.AddNamedSystem("feature_stabilizer", FeatureStabilizer(cam, cfg.camera_period))
+    builder.Connect(est.get_output_port(), stab.GetInputPort("features"))
+    builder.Connect(cams.get_output_port(), stab.GetInputPort("X_WC"))
+    builder.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
+    builder.Connect(stab.get_output_port(), gen.get_features_input_port())
+
+    loggers = standard_loggers(
+        builder, dt, com_est.get_output_port(), ffe.GetOutputPort("cop"), gen,
+        ref.get_output_port(), push.GetOutputPort("force"),
+        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
+        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"),
+        features=stab.get_output_port(), raw_features=est.get_output_port(),
+        X_WC=cams.get_output_port())
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+        MeshcatVisualizer.AddToBuilder(builder, sg, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration))
+    diagram = builder.Build()
+    diagram.set_name(f"vbdrake_{scenario.name or 'vs-humanoid'}")
+    built = BuiltDiagram(diagram, gen, com_est, loggers,
+                         systems={"plant": plant, "wbc": wbc, "q0": q0, "estimator": est,
+                                  "sensor": sensor})
+
+    def initialize(root_context):
+        hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
+                             *scenario.initial_com, scenario.initial_yaw)
+
+    def extra_metrics(table, context):
+        m = humanoid_metrics(scenario, table, context, built)
+        m.update(servo_metrics(scenario, table, context, built, s_star, poster, cam, est))
+        # Besides the CoM and the trunk yaw (as on the reduced robot): the yaw of the feet
+        # it stands on (measured).
+        yaw_feet = math.atan2(np.sin(table["left_sole_yaw"][-1]) + np.sin(table["right_sole_yaw"][-1]),
+                              np.cos(table["left_sole_yaw"][-1]) + np.cos(table["right_sole_yaw"][-1]))
+        m["final_feet_yaw_error_rad"] = float(abs(math.remainder(yaw_feet - cfg.goal[2], 2 * math.pi)))
+        return m
+
+    def after_run(out, table, context):
+        from vbdrake.control.experiment import write_measured_footsteps
+        from vbdrake.viz.plots import plot_features
+
+        write_measured_footsteps(out, table)
+        write_features(Path(out) / "features.csv", table["t"],
+                       loggers["features"].FindLog(context).data(), s_star)
+        plot_features(Path(out) / "features.csv", Path(out) / "features.png", cam,
+                      title=f"{scenario.name}: visual features (coupled, humanoid)")
+
+    built.initialize = initialize
+    built.extra_columns = lambda context: humanoid_columns(loggers, context)
+    built.extra_metrics = extra_metrics
+    built.after_run = after_run
+    return built
+
+
 def write_features(path: Path, t, data, s_star) -> None:
     n = min(len(t), data.shape[1])
     with open(path, "w", newline="") as fh:
@@ -169,6 +351,39 @@ def write_features(path: Path, t, data, s_star) -> None:
                        + [f"{x:.6f}" for x in sd] + [int(data[12, k] > 0.5)])
 
 
+def convergence(t, err, visible, threshold: float, landings) -> dict:
+    """When the feature error came below ``threshold`` to stay (to the end of the run), and
+    the footsteps taken until then.
+
+    ``t``, ``err``, ``visible``: the logged times, feature-error norms and visibility flags;
+    ``landings``: the landing times of the footsteps. A step is a single support and the double
+    support after it, counted once at its landing (the initial standing double support is no
+    step); ``steps_to_stop`` counts every step of the run, the stopping steps after
+    convergence included; ``steps_to_first_below`` those until the error first came below
+    the threshold (it may rise again: the sway, or stopping steps that go too far). Not
+    converged if the last visible error is not below the threshold.
+    """
+    t, err, visible = np.asarray(t), np.asarray(err), np.asarray(visible, bool)
+    landings = np.asarray(landings, float)
+    out = {"converged": False, "converged_at_s": None, "steps_to_converge": None,
+           "steps_to_stop": int(len(landings)), "first_below_s": None,
+           "steps_to_first_below": None}
+    vis = np.nonzero(visible)[0]
+    below = vis[err[vis] < threshold]
+    if len(below):
+        t_first = float(t[below[0]])
+        out.update(first_below_s=t_first,
+                   steps_to_first_below=int(np.sum(landings <= t_first + 1e-9)))
+    if len(vis) == 0 or not err[vis[-1]] < threshold:
+        return out
+    above = vis[err[vis] >= threshold]
+    k = vis[0] if len(above) == 0 else vis[vis > above[-1]][0]
+    t_conv = float(t[k])
+    out.update(converged=True, converged_at_s=t_conv,
+               steps_to_converge=int(np.sum(landings <= t_conv + 1e-9)))
+    return out
+
+
 def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> dict:
     cfg = scenario.servo
     data = built.loggers["features"].FindLog(context).data()
@@ -177,17 +392,15 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     err = np.linalg.norm(data[:8, :n] - np.asarray(s_star).reshape(-1, 1), axis=0)
     visible = data[12, :n] > 0.5
     st = built.generator.generator_state(built.generator.GetMyContextFromRoot(context))
-    conv_t = (built.systems["servo"].converged_at if "servo" in built.systems
+    landings = [f.t_land for f in st.placed if f.t_land > 0]
+    conv = convergence(t[:n], err, visible, cfg.converged_error, landings)
+    stop_t = (built.systems["servo"].converged_at if "servo" in built.systems
               else st.user.get("converged_at"))
-    # Steps until the error stays below the threshold: landings and double supports counted
-    # as the thesis does (each step = a single and a double support: 2 per landing).
-    steps_to = None
-    if conv_t is not None:
-        steps_to = sum(1 for f in st.placed if 0 < f.t_land <= conv_t)
     # Ground truth (test oracle only): final pose against the goal; detector error.
     final = np.array([table["com_x"][-1], table["com_y"][-1]])
     yaw = float(table["yaw"][-1])
     gt_errors = []
+    raw = built.loggers.get("raw_features", built.loggers["features"]).FindLog(context).data()
     # A row at t_k holds the features of the image taken one camera period earlier (the
     # logger publishes before the estimator's update at t_k): compare with that pose.
     step = max(1, int(round(cfg.camera_period / scenario.control_period)))
@@ -195,15 +408,21 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
         if not visible[k]:
             continue
         j = k - step
-        R, p = camera_pose((table["com_x"][j], table["com_y"][j]), table["yaw"][j], cam,
-                           scenario.walking.com_height)
+        if "X_WC" in built.loggers:  # the humanoid: its camera's true pose
+            X = built.loggers["X_WC"].FindLog(context).data()[:, j].reshape(3, 4)
+            R, p = X[:, :3], X[:, 3]
+        else:
+            R, p = camera_pose((table["com_x"][j], table["com_y"][j]), table["yaw"][j], cam,
+                               scenario.walking.com_height)
         true_s, _ = project(poster.marker_corners_W(), R, p)
-        gt_errors += list(np.hypot(*((data[:8, k].reshape(4, 2) - true_s) * cam.focal).T))
+        gt_errors += list(np.hypot(*((raw[:8, k].reshape(4, 2) - true_s) * cam.focal).T))
     gt = np.array(gt_errors) if gt_errors else np.array([math.nan])
+    resumed = (built.systems["servo"].resumed if "servo" in built.systems
+               else st.user.get("resumed", 0))
     return {
-        "converged": conv_t is not None,
-        "converged_at_s": conv_t,
-        "steps_to_converge": steps_to,
+        **conv,
+        "stop_requested_at_s": stop_t,
+        "servo_resumed": int(resumed),
         "final_feature_error": float(err[-1]) if visible[-1] else math.nan,
         "final_position_error_m": float(np.hypot(*(final - np.array(cfg.goal[:2])))),
         "final_yaw_error_rad": float(abs(math.remainder(yaw - cfg.goal[2], 2 * math.pi))),

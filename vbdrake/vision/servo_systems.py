@@ -14,6 +14,7 @@ from pydrake.systems.framework import LeafSystem
 from vbdrake.locomotion.herdt import (
     ComVelocityLimit,
     FootstepReachabilityConstraint,
+    MeanVelocityLimit,
     ZmpSupportConstraint,
     default_position_terms,
 )
@@ -23,9 +24,11 @@ from vbdrake.vision.servo import (
     ImageVisibilityConstraint,
     VisualFeatureTerm,
     ibvs_planar_velocity,
+    interaction_estimate,
     marker_bearing,
     mount_offset,
     rot_z,
+    rotate_features,
 )
 
 
@@ -69,24 +72,38 @@ class HeadCamera(LeafSystem):
 
 class VisualServoGenerator(WalkingPatternGenerator):
     """The pattern generator whose objective is the visual error over the horizon (eq. 4.17)
-    instead of a reference velocity: it walks while the feature error is above the threshold,
-    then stops in double support; features lost make it slow down and stop, and walking
-    resumes when they return.
+    instead of a reference velocity: jerks, ZMP centring and the visual term, the walking speed
+    bounded (forward its mean over a step, :class:`~vbdrake.locomotion.herdt.MeanVelocityLimit`;
+    sideways the instantaneous velocity, :class:`~vbdrake.locomotion.herdt.ComVelocityLimit`,
+    above the sway's peak). It walks while the feature
+    error is above the threshold; then it takes the step in progress and one more and stands in
+    double support, the visual term still placing those last footsteps and the CoM over them
+    (so the robot stops where the features are, not a stopping distance beyond). Features lost
+    make it slow down and stop (velocity term to zero, no visual term), and walking resumes
+    when they return.
+
+    ``damping_weight``: a velocity-to-zero term while servoing (eq. 4.17 has none; with one,
+    the visual gradient is balanced by a velocity penalty and the robot approaches the goal as
+    a first-order lag instead of at its speed limit; without one, goals to the side make the
+    first steps' QPs infeasible, :class:`~vbdrake.vision.servo_config.ServoConfig`).
 
     Extra input port ``features`` (13): the FeatureEstimator's s (8), Z (4), visible (1).
     """
 
     def __init__(self, params: WalkingParameters, cam: CameraParameters, s_star, *,
-                 visual_weight: float, damping_weight: float, ramp: float = 1.6,
+                 visual_weight: float, damping_weight: float = 0.04, ramp: float = 1.6,
                  vx_max: float = 0.3, vy_max: float = 0.35, image_constraints: bool = True,
                  converged_error: float = 0.02, marker_size: float | None = None,
-                 yaw_weight: float = 1.0, track_theta0: bool = True, **kw):
+                 yaw_weight: float = 1.0, track_theta0: bool = True,
+                 standing_damping: float = 0.1, **kw):
         terms = default_position_terms(params)
         self.velocity_term = terms[1]
         self.visual_term = VisualFeatureTerm(visual_weight, cam, s_star)
         terms.append(self.visual_term)
+        step = max(1, int(round(params.step_period / params.sampling_period)))
         csets = [ZmpSupportConstraint(), FootstepReachabilityConstraint(),
-                 ComVelocityLimit(vx_max, vy_max)]
+                 MeanVelocityLimit(vx_max, math.inf, step, 2 * step),
+                 ComVelocityLimit(math.inf, vy_max)]
         if image_constraints:
             csets.append(ImageVisibilityConstraint(cam))
         from vbdrake.locomotion.herdt import FootYawTerm, YawAngleTerm, YawJerkTerm, YawRateTerm
@@ -100,6 +117,7 @@ class VisualServoGenerator(WalkingPatternGenerator):
         self.s_star = np.asarray(s_star, float).reshape(-1)
         self.beta, self.damping, self.ramp = visual_weight, damping_weight, ramp
         self.converged_error = converged_error
+        self.standing_damping = standing_damping
         self._features_port = self.DeclareVectorInputPort("features", 13)
         self.marker_size = marker_size
         # Re-estimate Theta^0 at every sighting (PnP is sharper up close; its fixed point is
@@ -136,7 +154,11 @@ class VisualServoGenerator(WalkingPatternGenerator):
     def tick_options(self, context, state) -> dict:
         s, Z, visible = self._measurement(context)
         t = context.get_time()
-        if visible and self.marker_size and (self.track_theta0 or "theta0" not in state.user):
+        settled = "converged_at" in state.user and state.schedule.is_standing(t)
+        # Theta^0 is held once stopped: re-estimated from images a period old, the yaw QP
+        # chasing it in the double support starts a +-0.01 rad oscillation.
+        if (visible and self.marker_size and not settled
+                and (self.track_theta0 or "theta0" not in state.user)):
             psi, psi_star = (marker_bearing(s, self.marker_size, self.cam),
                              marker_bearing(self.s_star.reshape(4, 2), self.marker_size, self.cam))
             if psi is not None and psi_star is not None:
@@ -144,11 +166,24 @@ class VisualServoGenerator(WalkingPatternGenerator):
         err = float(np.linalg.norm(s.reshape(-1) - self.s_star))
         if visible and err < self.converged_error:
             state.user["converged_at"] = state.user.get("converged_at", t)
-        walk = visible and "converged_at" not in state.user
-        # Servoing: the visual term, ramped in, with light velocity damping; stopping or
-        # lost: no visual term, the velocity term brings the robot to rest.
-        self.visual_term.weight = self.beta * min(1.0, t / self.ramp) if walk else 0.0
-        self.velocity_term.weight = self.damping if walk else self.params.velocity_weight
+        elif visible and "converged_at" in state.user and state.schedule.is_standing(t):
+            # Stopped, at rest, and the error is above the threshold again (the stop steps
+            # went too far, or a push): servo again.
+            c = self._com_state_port.Eval(context)
+            if math.hypot(c[3], c[4]) < 0.01:
+                del state.user["converged_at"]
+                state.user["resumed"] = state.user.get("resumed", 0) + 1
+        converged = "converged_at" in state.user
+        walk = visible and not converged
+        # Servoing, the stopping steps once converged and the final double support: the
+        # visual term (ramped in at the start), which places the last footsteps and the CoM
+        # over them where the features are. Standing, the velocity term damps it as well (the
+        # visual term alone, with the image a period old and nothing damping, keeps the CoM
+        # swaying by +-2 cm in the double support). Lost: the velocity term stops the robot.
+        standing = converged and state.schedule.is_standing(t)
+        self.visual_term.weight = self.beta * min(1.0, t / self.ramp) if visible else 0.0
+        self.velocity_term.weight = (self.params.velocity_weight if not visible else
+                                     self.standing_damping if standing else self.damping)
         hint = (ibvs_planar_velocity(s, Z, self.s_star.reshape(4, 2), self.cam, 1.0)[1]
                 if visible else 0.0)
         return {"walk": walk, "lateral_hint": hint}
@@ -162,27 +197,45 @@ class DecoupledVisualServo(LeafSystem):
     .. pydrake_system::
 
         name: DecoupledVisualServo
-        input_ports: [features, com_state, trunk_yaw]
+        input_ports: [features, com_state, trunk_yaw, support_phase]
         output_ports: [reference_velocity]
 
     Sway correction (eq. 4.3-4.5): v_b is the part of the CoM velocity that the reference does
     not explain (the sway), in the trunk frame; I(t) = integral of L G v_b dt, its mean E over
     the last sway period (two steps); the law uses e - (I - E). The reference is held between
-    updates; it is zero (stop) once the error is below the threshold or the target is lost.
+    updates, clipped to ``v_max`` (the walking speed limits, the same as the coupled scheme's);
+    it is zero (stop) once the error is below the threshold or the target is lost. Stopped
+    (``support_phase`` standing, the CoM at rest) with the error above the threshold again,
+    it servos again from a fresh sway estimate.
+
+    ``interaction``: the estimate L_e^ of eq. 4.3-4.5 (:func:`~vbdrake.vision.servo.
+    interaction_estimate`). ``desired`` (default), L at s* and the depths Z* seen from the
+    goal: for the planar twist, a small target far away makes lateral motion and yaw nearly
+    indistinguishable (L G's smallest singular value is 0.002 at 5 m from the 0.225 m marker,
+    0.023 at 2 m), so with the current L the pseudo-inverse turns sub-pixel residuals of the
+    sway into lateral and yaw references at their limits, switching sign at every update.
     """
 
     def __init__(self, cam: CameraParameters, s_star, *, gain: float = 0.5, period: float = 0.1,
                  sway_period: float = 1.6, converged_error: float = 0.02,
-                 v_max=(0.25, 0.15, 0.3)):
+                 v_max=(0.3, 0.15, 0.3), Z_star=None, interaction: str = "desired"):
         super().__init__()
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(4, 2)
+        if interaction != "current" and Z_star is None:
+            raise ValueError(f"DecoupledVisualServo: interaction {interaction!r} needs Z_star")
+        self.Z_star = None if Z_star is None else np.asarray(Z_star, float)
+        self.interaction = interaction
+        # Validate the kind now (raises on an unknown one).
+        interaction_estimate(interaction, self.s_star, self.Z_star if self.Z_star is not None
+                             else np.ones(4), self.s_star, self.Z_star, cam)
         self.gain, self.period, self.converged_error = gain, period, converged_error
         self.v_max = np.asarray(v_max, float)
         self.n_sway = max(1, int(round(sway_period / period)))
         self._features = self.DeclareVectorInputPort("features", 13)
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
+        self._phase = self.DeclareVectorInputPort("support_phase", 4)
         # State: v_ref (3), I (8), ring of the last n_sway I's (8 n), count, converged flag.
         self._n = 3 + 8 + 8 * self.n_sway + 2
         self._state = self.DeclareDiscreteState(np.zeros(self._n))
@@ -190,6 +243,7 @@ class DecoupledVisualServo(LeafSystem):
         self.DeclareVectorOutputPort("reference_velocity", 3, self._calc,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.converged_at = None
+        self.resumed = 0
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value().copy()
@@ -198,15 +252,17 @@ class DecoupledVisualServo(LeafSystem):
         v_ref, I = x[0:3], x[3:11]
         ring = x[11:11 + 8 * self.n_sway].reshape(self.n_sway, 8)
         count, done = int(x[-2]), x[-1] > 0.5
+        err = s.reshape(-1) - self.s_star.reshape(-1)
+        if done and visible and np.linalg.norm(err) >= self.converged_error:
+            c = self._com.Eval(context)
+            ph = self._phase.Eval(context) if self._phase.HasValue(context) else None
+            standing = ph is not None and ph[0] == 0.0 and ph[2] < 0.0
+            if standing and math.hypot(c[3], c[4]) < 0.01:
+                x[:] = 0.0  # servo again: no reference, no sway integral, not converged
+                done, count = False, 0
+                self.resumed += 1
         if not visible or done:
             x[0:3] = 0.0
-            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-            return
-        err = s.reshape(-1) - self.s_star.reshape(-1)
-        if np.linalg.norm(err) < self.converged_error:
-            x[0:3] = 0.0
-            x[-1] = 1.0
-            self.converged_at = self.converged_at or context.get_time()
             discrete_state.get_mutable_vector(self._state).SetFromVector(x)
             return
         # The sway: measured CoM velocity in the trunk frame minus the reference.
@@ -216,14 +272,21 @@ class DecoupledVisualServo(LeafSystem):
         v_meas = np.array([cy * c[3] + sy * c[4], -sy * c[3] + cy * c[4], self._yaw.Eval(context)[1]])
         v_b = v_meas - v_ref
         v_b[2] = 0.0
-        from vbdrake.vision.servo import interaction_matrix, planar_twist_map
-
-        LG = interaction_matrix(s, Z) @ planar_twist_map(self.cam)
+        LG = interaction_estimate(self.interaction, s, Z, self.s_star, self.Z_star, self.cam)
         I = I + LG @ v_b * self.period  # eq. 4.3's integral
         ring[count % self.n_sway] = I
         count += 1
         E = ring[:min(count, self.n_sway)].mean(axis=0)  # re-estimated over the last period
-        v = ibvs_planar_velocity(s, Z, self.s_star, self.cam, self.gain, correction=I - E)
+        # Converged: the measured error below the threshold (the coupled scheme's rule; the
+        # sway-free error e - (I - E) of eq. 4.4 as the rule took more steps on vs-compare).
+        if np.linalg.norm(err) < self.converged_error:
+            x[0:3] = 0.0
+            x[-1] = 1.0
+            self.converged_at = context.get_time()
+            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            return
+        v = ibvs_planar_velocity(s, Z, self.s_star, self.cam, self.gain, correction=I - E,
+                                 LG=LG)  # eq. 4.5
         v = np.clip(v, -self.v_max, self.v_max)
         x[0:3], x[3:11] = v, I
         x[11:11 + 8 * self.n_sway] = ring.reshape(-1)
@@ -232,6 +295,51 @@ class DecoupledVisualServo(LeafSystem):
 
     def _calc(self, context, out):
         out.SetFromVector(context.get_discrete_state(self._state).get_value()[0:3])
+
+
+class FeatureStabilizer(LeafSystem):
+    """The head camera's features as the coupled scheme's camera model would see them: the
+    humanoid's head pitches, rolls and yaws with the gait (by degrees, moving the features by
+    hundredths), and the model's camera is fixed to the trunk frame (R_WC = R_z(yaw) R_MC). From
+    the camera's orientation in the robot's kinematics (``X_WC``) at the time of the image and
+    the generator's trunk yaw then, each feature's bearing is rotated into the model camera at
+    the same optical centre (:func:`~vbdrake.vision.servo.rotate_features`); the head's
+    translation is left in (it is where the robot is).
+
+    .. pydrake_system::
+
+        name: FeatureStabilizer
+        input_ports: [features, X_WC, trunk_yaw]
+        output_ports: [features]
+
+    Samples ``X_WC`` and the yaw at the FeatureEstimator's update times (same period and
+    offset): the features it then outputs are those of the image taken at that time.
+    """
+
+    def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0):
+        super().__init__()
+        self.cam = cam
+        self._features = self.DeclareVectorInputPort("features", 13)
+        self._X = self.DeclareVectorInputPort("X_WC", 12)
+        self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
+        self._state = self.DeclareDiscreteState(np.r_[np.eye(3, 4).ravel(), 0.0])
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclareVectorOutputPort("features", 13, self._calc)
+
+    def _sample(self, context, discrete_state):
+        x = np.r_[self._X.Eval(context), self._yaw.Eval(context)[0]]
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc(self, context, out):
+        f = np.asarray(self._features.Eval(context), float).copy()
+        x = context.get_discrete_state(self._state).get_value()
+        if f[12] > 0.5:
+            R_WA = x[:12].reshape(3, 4)[:, :3]
+            R_WB = rot_z(float(x[12])) @ self.cam.R_MC()
+            s, Z = rotate_features(f[:8].reshape(4, 2), f[8:12], R_WB.T @ R_WA)
+            f[:8], f[8:12] = s.reshape(-1), Z
+        out.SetFromVector(f)
 
 
 class Occluder(LeafSystem):
