@@ -316,3 +316,20 @@ def test_pelvis_push_switches_at_the_push_times():
         vec = push.GetOutputPort("force").Eval(c)
         assert tuple(vec) == expected == tuple(push.force_at(t))
         np.testing.assert_array_equal(F, [*expected, 0.0])
+
+
+def test_scalar_rotation_helpers_match_their_matrix_forms():
+    from vbdrake.control.wbc import (_quaternion_matrix, _yaw_rotation_error, rotation_error,
+                                     yaw_rotation)
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        quat = rng.normal(size=4) * rng.uniform(0.5, 2.0)  # not unit: normalized as Drake does
+        R = np.array(_quaternion_matrix(*quat))
+        np.testing.assert_allclose(R, RotationMatrix(Quaternion(quat / np.linalg.norm(quat))).matrix(),
+                                   atol=1e-14)
+        yaw = rng.uniform(-3.0, 3.0)
+        np.testing.assert_allclose(_yaw_rotation_error(yaw, R.tolist()),
+                                   rotation_error(yaw_rotation(yaw), R), atol=1e-12)

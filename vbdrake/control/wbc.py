@@ -1,22 +1,29 @@
 """Whole-body inverse dynamics as a QP (thesis ch. 6.1), no Drake system around it.
 
-Decision vector ``x = [v_dot (nv), f (3 nc)]``: generalized accelerations and the contact
-forces at the sole corners (world frame). The torques are eliminated through the actuated
-rows of the equations of motion ``M v_dot + C v = tau_g + B u + J_c^T f``:
+Decision vector ``x = [f (3 k), v_dot (nv)]``: the contact forces at the k sole corners of the
+stance feet (world frame; the swing corners carry none and are not variables) and the
+generalized accelerations. The torques are eliminated through the actuated rows of the
+equations of motion ``M v_dot + C v = tau_g + B u + J_c^T f``:
 
     tau = M_a v_dot + (C v)_a - tau_g,a - J_c,a^T f
 
 so the QP has the floating-base rows (6 equalities), zero acceleration of each stance foot
 (6 equalities each), linearized friction pyramids at each corner (with f >= 0 normal force the
-centre of pressure stays inside the sole), swing-foot corners force-free, and torque limits.
-Tasks, by weight: CoM acceleration (the pattern generator's reference plus PD), pelvis
-orientation (the generator's trunk yaw, level), swing-foot pose, posture regularization.
+centre of pressure stays inside the sole), and torque limits. Tasks, by weight: CoM
+acceleration (the pattern generator's reference plus PD), pelvis orientation (the generator's
+trunk yaw, level), swing-foot pose, posture regularization.
+
+Solving: the forces enter only the floating-base rows, their small regularization and the
+inequalities, so a compiled kernel (:func:`_equality_qp`) eliminates them exactly and solves
+the equality-constrained problem; when its point satisfies every inequality it is the QP's
+solution. Otherwise (an inequality binds: about one walk tick in eight) DAQP solves the whole
+QP on dense matrices refilled in place (:class:`_Pattern`).
 
 For a floating base whose twist is expressed in world, rows 3:6 of M and of C v divided by
 the total mass are the CoM Jacobian and bias exactly (REFERENCE.md §5): m a_com = M_t v_dot +
-(C v)_t, since M_t v is the total linear momentum.
+(C v)_t, since M_t v is the total linear momentum; and gravity's generalized forces are
+g^T M[3:6] (checked at construction, see :meth:`WholeBodyQp._check_shortcuts`).
 """
-
 from __future__ import annotations
 
 import dataclasses as dc
