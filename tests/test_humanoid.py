@@ -292,7 +292,7 @@ def test_binding_friction_goes_to_daqp_and_forces_stay_in_the_cones(robot):
     assert np.max(np.abs(res.forces[:, 4:])) == 0.0  # the swing foot carries nothing
 
 
-def test_pelvis_push_switches_at_the_push_times():
+def test_pelvis_push_follows_the_schedule():
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder as Builder
 
@@ -307,10 +307,10 @@ def test_pelvis_push_switches_at_the_push_times():
     sim = Simulator(b.Build())
     sim.Initialize()
     c = push.GetMyContextFromRoot(sim.get_context())
-    # Away from the switching instants: the held force is the schedule's, on both outputs
-    # (the push lasts from 0.0123 s to 0.0173 s).
-    for t, expected in [(0.01, (0.0, 0.0)), (0.0124, (3.0, -40.0)), (0.017, (3.0, -40.0)),
-                        (0.0174, (0.0, 0.0)), (0.03, (0.0, 0.0))]:
+    # Both outputs are the schedule at the context's time, from each of its times on (the
+    # push lasts from 0.0123 s to 0.0173 s).
+    for t, expected in [(0.01, (0.0, 0.0)), (0.0123, (3.0, -40.0)), (0.017, (3.0, -40.0)),
+                        (0.0173, (0.0, 0.0)), (0.03, (0.0, 0.0))]:
         sim.AdvanceTo(t)
         F = push.GetOutputPort("spatial_forces").Eval(c)[0].F_Bq_W.translational()
         vec = push.GetOutputPort("force").Eval(c)

@@ -36,9 +36,8 @@ from vbdrake.scenarios import BuiltDiagram, _zoh_source, push_schedule, standard
 class PelvisPush(LeafSystem):
     """The scenario's pushes as an ExternallyAppliedSpatialForce on the pelvis (world).
 
-    The schedule is piecewise constant: the force is held in the state, changed by an event
-    at each of its times, and both outputs are the state (the plant reads the force list at
-    every step without a Python call)."""
+    Both outputs are the schedule at the context's time (the plant reads the force list at
+    every step: one list per piece of the schedule, built once)."""
 
     def __init__(self, plant, scenario):
         super().__init__()
@@ -46,15 +45,11 @@ class PelvisPush(LeafSystem):
         times, self._forces = push_schedule(scenario)
         self._times = [float(t) for t in times]
         self._lists = [self._force_list(f) for f in self._forces]
-        self._list_index = self.DeclareAbstractState(Value(self._lists[0]))
-        self._force_index = self.DeclareDiscreteState(np.asarray(self._forces[0], float))
-        once = 1e9  # s: the period of an event that happens once, at its offset
-        for i, t in enumerate(self._times):
-            if t > 0.0:
-                self.DeclarePeriodicUnrestrictedUpdateEvent(
-                    once, t, lambda context, state, i=i: self._switch(i, state))
-        self.DeclareStateOutputPort("spatial_forces", self._list_index)
-        self.DeclareStateOutputPort("force", self._force_index)
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc,
+            prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("force", 2, self._calc_vec,
+                                     prerequisites_of_calc={self.time_ticket()})
 
     def _force_list(self, f):
         F = ExternallyAppliedSpatialForce()
@@ -63,12 +58,17 @@ class PelvisPush(LeafSystem):
         F.F_Bq_W = SpatialForce(np.zeros(3), np.array([f[0], f[1], 0.0]))
         return [F]
 
-    def _switch(self, i, state):
-        state.get_mutable_abstract_state(self._list_index).set_value(self._lists[i])
-        state.get_mutable_discrete_state(self._force_index).SetFromVector(self._forces[i])
+    def _piece(self, t: float) -> int:
+        return max(bisect.bisect_right(self._times, t) - 1, 0)
 
     def force_at(self, t: float) -> np.ndarray:
-        return self._forces[max(bisect.bisect_right(self._times, t) - 1, 0)]
+        return self._forces[self._piece(t)]
+
+    def _calc(self, context, out):
+        out.set_value(self._lists[self._piece(context.get_time())])
+
+    def _calc_vec(self, context, out):
+        out.SetFromVector(self._forces[self._piece(context.get_time())])
 
 
 class SolePoses(LeafSystem):
