@@ -89,7 +89,8 @@ class WholeBodyController(LeafSystem):
         nq = self._nq
         q, v = x[:nq], x[nq:]
         phase = self._phase_port.Eval(context)
-        s = context.get_discrete_state(self._flags_index).get_value().copy()
+        held = context.get_discrete_state(self._flags_index).get_value()
+        s = held.copy()
         flags, flag_phase = s[0:2], s[2]
         code = float(phase[0])
         if code != flag_phase:
@@ -121,7 +122,8 @@ class WholeBodyController(LeafSystem):
             self.failures += 1
         s[2] = code
         discrete_state.get_mutable_vector(self._u_index).SetFromVector(res.u)
-        discrete_state.get_mutable_vector(self._flags_index).SetFromVector(s)
+        if not np.array_equal(s, held):  # the update starts from the held values
+            discrete_state.get_mutable_vector(self._flags_index).SetFromVector(s)
 
 
 class CenterOfMassEstimator(LeafSystem):
