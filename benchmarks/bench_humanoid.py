@@ -6,7 +6,9 @@ Meshcat, no plots) with the controller at each period, each run in a fresh proce
 prints per period the medians over ``--reps`` runs of the real-time factor (simulated s per
 wall s), the controller tick (median, p95 of the run: kinematics, QP and its solve) and the
 solve alone (the compiled equality-constrained solve, or DAQP when an inequality binds), with
-the load average around each run. Targets (issue 3): RTF >= 1.0 with the
+the load average around each run, and the RTF on the process's CPU time inside the
+simulation loop (simulated s per CPU s: not slowed by the preemptions of a shared machine,
+still by its cache and memory contention). Targets (issue 3): RTF >= 1.0 with the
 controller at 1 ms, >= 1.5 at 2 ms, on this 2-core machine.
 
 ``--peer DIR``: another source tree of vbdrake (for instance ``git archive <rev> | tar -x -C
@@ -41,14 +43,25 @@ def load() -> float:
 
 # -- one run (in this process) -----------------------------------------------------------
 def run_once(duration: float, period: float) -> dict:
-    from vbdrake.scenarios import load_scenario, run_scenario
+    import vbdrake.scenarios as sc
 
-    s = load_scenario("humanoid-walk", [f"duration={duration}",
-                                        "commands=[{t: 0, v: [0.2, 0, 0]}]",
-                                        f"humanoid.controller_period={period}"])
+    cpu = [0.0]
+
+    class CpuTimedSimulator(sc.Simulator):  # the process's CPU time inside AdvanceTo
+        def AdvanceTo(self, t):
+            c0 = time.process_time()
+            try:
+                return super().AdvanceTo(t)
+            finally:
+                cpu[0] += time.process_time() - c0
+
+    sc.Simulator = CpuTimedSimulator
+    s = sc.load_scenario("humanoid-walk", [f"duration={duration}",
+                                           "commands=[{t: 0, v: [0.2, 0, 0]}]",
+                                           f"humanoid.controller_period={period}"])
     with tempfile.TemporaryDirectory() as d:
-        m = run_scenario(s, d, progress=False, plots=False)
-    return {"rtf": m["rtf"], "tick_med": m["wbc_tick_ms"]["median"],
+        m = sc.run_scenario(s, d, progress=False, plots=False)
+    return {"rtf": m["rtf"], "cpu_rtf": m["sim_time_s"] / cpu[0], "tick_med": m["wbc_tick_ms"]["median"],
             "tick_p95": m["wbc_tick_ms"]["p95"], "solve_med": m["wbc_solve_ms_median"],
             "fell": m["fell"], "distance": m["distance_m"],
             "com_rms": m["com_tracking_rms_m"], "failures": m["wbc_failures"]}
@@ -225,7 +238,9 @@ def main(argv=None) -> int:
                   f"{np.median([x['load'] for x in r]):5.2f} "
                   f"{str(any(x['fell'] for x in r)):>5s} {np.median([x['distance'] for x in r]):11.3f}")
             each = ", ".join("{:.2f}".format(x["rtf"]) for x in r)
-            print(f"{'':>40s} RTF of each run: {each}")
+            cpu = np.median([x["cpu_rtf"] for x in r])
+            print(f"{'':>40s} RTF of each run: {each}; on CPU time (simulated s per CPU s "
+                  f"of the loop, not slowed by preemption): {cpu:.2f}")
         if args.peer:
             a, b = med[trees[0][0]], med[trees[1][0]]
             print(f"{'':>40s} this tree / peer (median RTF): {a / b:.2f}")
