@@ -205,3 +205,21 @@ def test_fill_unknown_fills_only_unknown_cells_inside_the_polygon():
     assert f.z[5, 5] == 0.3
     assert np.all(np.isnan(f.z[~inside]))
     assert np.isnan(g.z[3, 3])  # the original is unchanged
+
+
+def test_a_hazard_beside_the_path_moves_the_feet_sideways_off_its_edge():
+    g = HeightGrid.flat((-0.6, 3.5), (-1.0, 1.0), 0.01)
+    X, Y = np.meshgrid(g.x, g.y)
+    z = np.where((X > 0.8) & (X < 2.5) & (Y > 0.16), 0.10, 0.0)  # a 10 cm ledge on the left
+    grid = HeightGrid(g.x, g.y, z)
+    st, p, _ = walk_over(grid, 12.0)
+    ev = FootholdEvaluator(p.foot)
+    assert st.qp_failures == 0
+    landed = [f for f in st.placed if f.t_land > 0]
+    for f in landed:
+        assert ev.foothold(grid, f.x, f.y, f.yaw).safe, f
+    # The left foot's nominal place (0.1 m left of the path) has the ledge's edge under its
+    # sole; it walked past the ledge's start beside it, on the floor.
+    beside = [f for f in landed if f.side == "left" and 0.9 < f.x < 2.4]
+    assert beside and all(f.z == pytest.approx(0.0, abs=1e-9) for f in beside)
+    assert max(f.x for f in landed) > 2.0

@@ -282,6 +282,7 @@ class FootholdPlanner:
         self.lateral_separation = lateral_separation
         self.overshoot = 0.08  # m beyond the planned target checked by the swing apex
         self.hysteresis = 0.03  # m an interval must be nearer by to replace the last one
+        self.lateral_search = 0.10  # m each side searched for the lateral safe run
         self.horizontal_delay = evaluator.params.horizontal_delay
         self.horizontal_early = evaluator.params.horizontal_early
         self.grid: HeightGrid | None = None
@@ -316,23 +317,62 @@ class FootholdPlanner:
             s_prev = float(d @ (prev - r))  # the foot before, in offsets s along d from r
             s_nom = float(d @ (nominal - r))
             allowed = (s_prev + self.reach[0], s_prev + self.reach[1])
-            s, safe = self.evaluator.safe_offsets(self.grid, r[0], r[1], yaw, d)
-            runs = safe_runs(s, safe)
-            run = nearest_run(runs, s_nom, allowed)
+            n = np.array([-d[1], d[0]])  # the lateral direction
+            # Along the reference line first; with nothing safe on it, along lines shifted
+            # sideways by up to lateral_search (a hazard beside the path).
+            for shift in self._shifts():
+                rs = r + shift * n
+                s, safe = self.evaluator.safe_offsets(self.grid, rs[0], rs[1], yaw, d)
+                runs = safe_runs(s, safe)
+                run = nearest_run(runs, s_nom, allowed)
+                if run is not None:
+                    break
             kept = nearest_run([q for q in runs if q[0] <= 0.0 <= q[1]], s_nom, allowed)
             if kept is not None and run is not None and kept != run:
                 if _distance(kept, s_nom) <= _distance(run, s_nom) + self.hysteresis:
                     run = kept
+            if run is not None:
+                r = rs  # the offsets are measured from the line that has the run
             if run is None:
                 lo = hi = s_prev
+                lat = (0.0, 0.0)
                 reason = "no safe foothold within reach: level with the previous foot"
             else:
                 (lo, hi), reason = run, "safe interval"
+                q = r + min(max(s_nom, lo), hi) * d
+                lo, hi, lat = self._safe_box(q, yaw, d, n, (lo - d @ (q - r), hi - d @ (q - r)))
+                lo, hi = lo + d @ (q - r), hi + d @ (q - r)
+            q = r + min(max(s_nom, lo), hi) * d  # where this step most likely goes
             base = float(d @ r)
             self.rows.append(FootholdRow(j, landing.t_land, (float(d[0]), float(d[1])),
                                          base + lo, base + hi, reason))
-            prev = r + min(max(s_nom, lo), hi) * d  # where this step most likely goes
+            c = float(n @ q)
+            self.rows.append(FootholdRow(j, landing.t_land, (float(n[0]), float(n[1])),
+                                         c + lat[0], c + lat[1], reason + " (lateral)"))
+            prev = q
         return self.rows
+
+    def _shifts(self):
+        step = self.evaluator.params.search_step * 2
+        k = int(round(self.lateral_search / step))
+        return [0.0] + [sg * i * step for i in range(1, k + 1) for sg in (1.0, -1.0)]
+
+    def _safe_box(self, q, yaw, d, n, along):
+        """The lateral safe run through q (within ``lateral_search``), then the box
+        ``along`` x lateral (offsets from q) shrunk towards q until its four corners are safe
+        footholds too: (along lo, along hi, (lateral lo, lateral hi))."""
+        s, safe = self.evaluator.safe_offsets(self.grid, q[0], q[1], yaw, n)
+        keep = np.abs(s) <= self.lateral_search + 1e-9
+        lat = nearest_run(safe_runs(s[keep], safe[keep]), 0.0) or (0.0, 0.0)
+        a = np.array(along, float)
+        b = np.array(lat, float)
+        for _ in range(5):
+            corners = [q + u * d + v * n for u in a for v in b]
+            xs, ys = np.array(corners).T
+            if all(f.safe for f in self.evaluator.evaluate(self.grid, xs, ys, np.full(4, yaw))):
+                return float(a[0]), float(a[1]), (float(b[0]), float(b[1]))
+            a, b = 0.5 * a, 0.5 * b
+        return 0.0, 0.0, (0.0, 0.0)
 
     # -- heights for the gait ------------------------------------------------------------
     def landing(self, side: str, pose) -> tuple[float, float, float]:
