@@ -8,10 +8,10 @@ the whole sole, grown by ``edge_margin``, lies on known cells that fit one plane
 none on unknown ground.
 
 In the pattern generator the safe placements become a constraint set of the position QP
-(:class:`FootholdConstraint`): each footstep of the horizon is kept, along its walking
-direction, inside the safe interval nearest to where the previous plan put it (the MPC then
-moves or shortens the step, within the reachability polygon, instead of the footstep being
-moved after the fact); the swing foot's landing height and apex come from the same map
+(:class:`FootholdConstraint`): each footstep of the horizon is kept inside a safe box, the
+safe interval along its walking direction nearest to its nominal stride and the safe interval
+across it, whose corners are checked too (the MPC then moves or shortens the step, within the
+reachability polygon, instead of the footstep being moved after the fact); the swing foot's landing height and apex come from the same map
 (:class:`FootholdPlanner`, the ``terrain`` of :func:`~vbdrake.locomotion.gait.mpc_tick`).
 """
 
@@ -411,9 +411,9 @@ class FootholdPlanner:
 
 
 class FootholdConstraint:
-    """Each footstep of the horizon inside its safe interval along its walking direction
-    (the rows of the :class:`FootholdPlanner` in ``extras["footholds"]``); no rows without a
-    planner or a map."""
+    """Each footstep of the horizon inside its safe box: an interval along its walking
+    direction and one across it (the rows of the :class:`FootholdPlanner` in
+    ``extras["footholds"]``); no rows without a planner or a map."""
 
     name = "footholds"
 
