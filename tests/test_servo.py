@@ -14,6 +14,7 @@ from vbdrake.vision.servo import (
     planar_twist_map,
     project,
 )
+from vbdrake.locomotion.support import signed_distance_to_polygon
 
 CAM = CameraParameters()
 H = WalkingParameters().com_height
@@ -203,3 +204,77 @@ def test_convergence_is_when_the_error_comes_below_to_stay():
     err2[-1] = 0.03
     c2 = convergence(t, err2, vis, 0.02, landings)
     assert not c2["converged"] and c2["steps_to_converge"] is None
+
+
+def test_tightened_zmp_constraint_is_the_support_polygon_shrunk_after_the_first_sample():
+    """TightenedZmpSupportConstraint: a plan's ZMP at sample 1 satisfies it iff it is inside the
+    margin-shrunk support polygon (as ZmpSupportConstraint), at later samples iff it is inside
+    the polygon shrunk by delta more: the hull of both soles while standing, the stance foot,
+    then the variable footstep (checked against the polygons built independently, over a
+    standing start with a lift-off and a landing in the horizon); relaxed, it is the plain one."""
+    import dataclasses as dc
+
+    from scipy.spatial import ConvexHull
+
+    from vbdrake.locomotion.cart_table import prediction_matrices
+    from vbdrake.locomotion.gait import initial_state
+    from vbdrake.locomotion.herdt import (
+        HorizonProblem,
+        TightenedZmpSupportConstraint,
+        ZmpSupportConstraint,
+        inner_sole,
+        place,
+    )
+
+    p = WalkingParameters()
+    N, m, delta = p.horizon, 2, 0.012
+    pm = prediction_matrices(p.sampling_period, N, p.com_height, p.gravity)
+    st = initial_state(p)
+    st.schedule.update(0.0, False, "right")  # lift-off at 0.8 s
+    sched = st.schedule.horizon(0.0, m)
+    assert {-1, 0, 1} <= set(sched.support_index)
+    cx, cy = np.array([0.01, 0.05, 0.2]), np.array([-0.02, -0.1, 0.3])
+    pb = HorizonProblem(p, pm, 0.0, cx, cy, sched, st.feet, np.zeros(3), np.zeros(N),
+                        np.array([0.05, 0.05]), m=m)
+    pb.prepare()
+    tight = TightenedZmpSupportConstraint(delta)
+    A, lo, hi = tight.matrices(pb)
+    assert np.all(np.isneginf(lo))
+    rng = np.random.default_rng(7)
+
+    def polygon(i, F, margin):
+        q = dc.replace(p, zmp_margin_x=p.zmp_margin_x + margin,
+                       zmp_margin_y=p.zmp_margin_y + margin)
+        s = sched.support_index[i]
+        if s < 0:
+            pts = np.vstack([place(inner_sole(q), st.feet[k]) for k in ("left", "right")])
+            return pts[ConvexHull(pts).vertices]
+        pose = st.feet[sched.support0] if s == 0 else (*F[s - 1], 0.05)
+        return place(inner_sole(q), pose)
+
+    agree = 0
+    for _ in range(300):
+        x = np.zeros(pb.n)
+        x[pb.jx], x[pb.jy] = rng.normal(0, 2.0, N), rng.normal(0, 2.0, N)
+        x[pb.fx], x[pb.fy] = rng.normal(0.1, 0.02, m), rng.normal(0.1, 0.02, m)
+        F = np.column_stack([x[pb.fx], x[pb.fy]])
+        zx = pm.Uz @ x[pb.jx] + pm.Sz @ cx
+        zy = pm.Uz @ x[pb.jy] + pm.Sz @ cy
+        inside = np.array([signed_distance_to_polygon((zx[i], zy[i]),
+                                                      polygon(i, F, 0.0 if i == 0 else delta))
+                           for i in range(N)])
+        ok_rows = A @ x <= hi + 1e-12
+        # Rows of each sample: the sample of a row is its last jerk coefficient.
+        J = np.abs(A[:, pb.jx]) + np.abs(A[:, pb.jy])
+        sample = N - 1 - np.argmax(J[:, ::-1] > 1e-12, axis=1)
+        for i in range(N):
+            if abs(inside[i]) < 1e-9:
+                continue
+            assert np.all(ok_rows[sample == i]) == (inside[i] > 0), i
+            agree += 1
+    assert agree > 1000
+    tight.relaxed = True
+    A2, _, hi2 = tight.matrices(pb)
+    A0, _, hi0 = ZmpSupportConstraint().matrices(pb)
+    np.testing.assert_array_equal(A2, A0)
+    np.testing.assert_array_equal(hi2, hi0)

@@ -31,6 +31,20 @@ def test_vs_coupled_reaches_the_pose_of_the_desired_features(vs_coupled):
     assert t["support"][-1] == "double" and m["final_speed_mps"] < 0.02
 
 
+def test_vs_coupled_beta_converges_faster_without_falling(vs_coupled, tmp_path):
+    """Fig. 4.3: the visual weight 5x higher; the robot converges in fewer steps than with
+    vs-coupled's weight, does not fall, every QP feasible, the ZMP inside the support polygon
+    throughout, and it ends within 5 cm / 0.05 rad of the goal, standing."""
+    m = run_scenario(load_scenario("vs-coupled-beta"), tmp_path, progress=False, plots=False)
+    base = json.loads((vs_coupled / "metrics.json").read_text())
+    assert not m["fell"] and m["qp_failures"] == 0
+    assert m["converged"] and m["steps_to_converge"] < base["steps_to_converge"]
+    assert m["zmp_margin_min_m"] > 0.0
+    assert m["final_position_error_m"] <= 0.05 and m["final_yaw_error_rad"] <= 0.05
+    t = read_trajectory(tmp_path / "trajectory.csv")
+    assert t["support"][-1] == "double" and m["final_speed_mps"] < 0.02
+
+
 def test_features_stay_inside_the_image(vs_coupled):
     x0, x1, y0, y1 = image_bounds(CameraParameters(), margin_px=0.0)
     rows = list(csv.DictReader(open(vs_coupled / "features.csv")))

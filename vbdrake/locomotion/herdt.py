@@ -443,6 +443,58 @@ class MeanVelocityLimit:
         return np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
 
 
+class TightenedZmpSupportConstraint:
+    """:class:`ZmpSupportConstraint` with the support polygons shrunk more over the horizon
+    (constraint tightening, as in tube MPC): the first ``first`` samples get the usual
+    margin-shrunk soles, later ones ``delta`` less on every side, reached linearly over
+    ``ramp`` samples.
+
+    A plan then keeps its later ZMPs inside their bound, and at the next tick, started from a
+    measured state slightly off the plan, the sample that was second, now first, has room to
+    take the difference up. The difference: the plant holds the ZMP over its time step while
+    the plan moves it continuously, which lags the applied ZMP by half a step (5 mm at 2 m/s
+    when the ZMP crosses the foot), 6 mm/s of CoM velocity per sample. Without the tightening
+    an objective that drives the ZMP to the edge of the soles at every sample (the visual term
+    of the coupled servo) leaves plans that the next tick cannot follow: infeasible by
+    0.5-8 mm at the first sample (vs-coupled at 5.9 s: 0.6 mm; vs-coupled-beta from 0.7 s).
+    """
+
+    name = "zmp_support"
+
+    def __init__(self, delta: float = 0.01, first: int = 1, ramp: int = 1):
+        self.delta, self.first, self.ramp = delta, first, max(1, int(ramp))
+        self.relaxed = False  # True: no tightening (the plain ZmpSupportConstraint)
+        self._base = ZmpSupportConstraint()
+
+    def sample_tightening(self, N: int) -> np.ndarray:
+        """The extra margin at each sample 1..N (m)."""
+        if self.relaxed:
+            return np.zeros(N)
+        i = np.arange(N)
+        return self.delta * np.clip((i + 1 - self.first) / self.ramp, 0.0, 1.0)
+
+    @staticmethod
+    def _sample_of_rows(A, pb):
+        """The sample of each ZMP row: the last jerk it depends on (U_z is lower triangular
+        with a non-zero diagonal)."""
+        J = np.abs(A[:, pb.jx]) + np.abs(A[:, pb.jy])
+        nz = J > 1e-12
+        return pb.N - 1 - np.argmax(nz[:, ::-1], axis=1)
+
+    def matrices(self, pb: HorizonProblem):
+        p = pb.params
+        extra = self.sample_tightening(pb.N)
+        As, ubs = [], []
+        for d in np.unique(extra):
+            q = pb if d == 0.0 else dc.replace(pb, params=dc.replace(
+                p, zmp_margin_x=p.zmp_margin_x + d, zmp_margin_y=p.zmp_margin_y + d))
+            A, _, ub = self._base.matrices(q)
+            keep = extra[self._sample_of_rows(A, pb)] == d
+            As.append(A[keep]); ubs.append(ub[keep])
+        A, ub = np.vstack(As), np.concatenate(ubs)
+        return A, np.full_like(ub, -np.inf), ub
+
+
 # ----------------------------------------------------------------------------------------
 # The orientation QP (Herdt 2010b; thesis eq. 4.17-4.19)
 # ----------------------------------------------------------------------------------------
@@ -672,3 +724,42 @@ class HerdtMpc:
         status = res.status if yres.success else f"yaw QP {yres.status}; position QP {res.status}"
         return MpcSolution(ok, status, x[pb.jx].copy(), x[pb.jy].copy(), yaw_jerk.copy(), steps,
                            (time.perf_counter() - t0) * 1e3, res.solve_ms + yres.solve_ms, pb, x)
+
+
+class TightenedHerdtMpc(HerdtMpc):
+    """:class:`HerdtMpc` whose ZMP constraint is a :class:`TightenedZmpSupportConstraint`
+    used as a soft preference over hard bounds: each tick is solved with the tightened
+    polygons, and only if that position QP is infeasible once more with the plain
+    margin-shrunk soles (the bounds every other generator uses). The tightening is the room a
+    plan leaves for the next tick's state to be off it; when the state is already
+    beyond what it allows (a push), the plan may use the whole sole. ``relaxed_ticks`` counts
+    the ticks solved without it; a tick infeasible both ways is a QP failure as before.
+    """
+
+    def __init__(self, params: WalkingParameters, position_terms=None, constraint_sets=None,
+                 yaw_terms=None, yaw_constraint_sets=None):
+        super().__init__(params, position_terms, constraint_sets, yaw_terms, yaw_constraint_sets)
+        self.tightened = [c for c in self.position_qp.constraint_sets
+                          if isinstance(c, TightenedZmpSupportConstraint)]
+        self.relaxed_ticks: list[float] = []
+
+    def solve(self, t_k: float, c_hat_x, c_hat_y, theta_hat, feet: dict,
+              schedule: HorizonSchedule, reference_velocity, yaw_target=None,
+              extras=None) -> MpcSolution:
+        for c in self.tightened:
+            c.relaxed = False
+        sol = super().solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule,
+                            reference_velocity, yaw_target, extras)
+        if sol.success or not self.tightened:
+            return sol
+        for c in self.tightened:
+            c.relaxed = True
+        relaxed = super().solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule,
+                                reference_velocity, yaw_target, extras)
+        for c in self.tightened:
+            c.relaxed = False
+        if relaxed.success:
+            self.relaxed_ticks.append(float(t_k))
+        relaxed.solve_ms += sol.solve_ms
+        relaxed.qp_ms += sol.qp_ms
+        return relaxed

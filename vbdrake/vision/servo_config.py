@@ -29,9 +29,15 @@ class ServoConfig:
     # velocity (the sway peaks at about 0.25 m/s) by vy_max, the decoupled reference is
     # clipped to the mean vy_mean_max.
     vx_max: float = 0.3  # m/s, forward mean (trunk frame)
-    vy_max: float = 0.35  # m/s, lateral, instantaneous (coupled)
+    vy_max: float = 0.35  # m/s, lateral, instantaneous (coupled); .inf: no such bound
     vy_mean_max: float = 0.15  # m/s, lateral mean (the decoupled reference)
     wz_max: float = 0.3  # rad/s, the decoupled reference's yaw rate
+    # ZMP constraint tightening (m, TightenedZmpSupportConstraint): from the second sample on
+    # the soles shrunk by this much, the tightening dropped for a tick that is infeasible
+    # with it. 0: the plain soles. vs-coupled-beta needs it (a plan on the edge of the soles at
+    # every sample that the next tick cannot follow); 0.008 was not enough there,
+    # 0.01-0.02 all converged in 15 steps.
+    zmp_tightening: float = 0.0
     image_constraints: bool = True  # eq. 4.21: predicted features stay in the image
     converged_error: float = 0.02  # feature-error norm (normalized coordinates) to stop
     camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)

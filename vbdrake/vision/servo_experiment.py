@@ -166,6 +166,7 @@ def _coupled_generator(scenario, cam, s_star, poster):
         scenario.walking, cam, s_star, visual_weight=cfg.visual_weight,
         damping_weight=cfg.damping_weight, ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
         standing_damping=cfg.standing_damping, image_constraints=cfg.image_constraints,
+        zmp_tightening=cfg.zmp_tightening,
         converged_error=cfg.converged_error, marker_size=poster.marker_size,
         initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
 
@@ -419,8 +420,10 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     gt = np.array(gt_errors) if gt_errors else np.array([math.nan])
     resumed = (built.systems["servo"].resumed if "servo" in built.systems
                else st.user.get("resumed", 0))
+    relaxed = getattr(built.generator.mpc, "relaxed_ticks", [])
     return {
         **conv,
+        "zmp_tightening_dropped_ticks": len(relaxed),  # solved with the plain soles
         "stop_requested_at_s": stop_t,
         "servo_resumed": int(resumed),
         "final_feature_error": float(err[-1]) if visible[-1] else math.nan,

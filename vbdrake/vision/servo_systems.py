@@ -15,6 +15,8 @@ from vbdrake.locomotion.herdt import (
     ComVelocityLimit,
     FootstepReachabilityConstraint,
     MeanVelocityLimit,
+    TightenedHerdtMpc,
+    TightenedZmpSupportConstraint,
     ZmpSupportConstraint,
     default_position_terms,
 )
@@ -87,6 +89,12 @@ class VisualServoGenerator(WalkingPatternGenerator):
     a first-order lag instead of at its speed limit; without one, goals to the side make the
     first steps' QPs infeasible, :class:`~vbdrake.vision.servo_config.ServoConfig`).
 
+    ``zmp_tightening``: > 0, the ZMP bounds from the second sample on shrunk by that much
+    (:class:`~vbdrake.locomotion.herdt.TightenedZmpSupportConstraint`, solved by
+    :class:`~vbdrake.locomotion.herdt.TightenedHerdtMpc`, which drops the tightening for a tick
+    that is infeasible with it): room for the next tick's measured state to be off the plan
+    when the visual term holds the plan on the edge of the soles (vs-coupled-beta).
+
     Extra input port ``features`` (13): the FeatureEstimator's s (8), Z (4), visible (1).
     """
 
@@ -95,15 +103,21 @@ class VisualServoGenerator(WalkingPatternGenerator):
                  vx_max: float = 0.3, vy_max: float = 0.35, image_constraints: bool = True,
                  converged_error: float = 0.02, marker_size: float | None = None,
                  yaw_weight: float = 1.0, track_theta0: bool = True,
-                 standing_damping: float = 0.1, **kw):
+                 standing_damping: float = 0.1, zmp_tightening: float = 0.0, **kw):
         terms = default_position_terms(params)
         self.velocity_term = terms[1]
         self.visual_term = VisualFeatureTerm(visual_weight, cam, s_star)
         terms.append(self.visual_term)
         step = max(1, int(round(params.step_period / params.sampling_period)))
-        csets = [ZmpSupportConstraint(), FootstepReachabilityConstraint(),
-                 MeanVelocityLimit(vx_max, math.inf, step, 2 * step),
-                 ComVelocityLimit(math.inf, vy_max)]
+        # The ZMP constraint: the soles, or with zmp_tightening > 0 the soles shrunk by that
+        # much from the second sample on, dropped for a tick only when it is infeasible
+        # (TightenedHerdtMpc). The instantaneous lateral bound only if finite.
+        zmp = (TightenedZmpSupportConstraint(zmp_tightening) if zmp_tightening > 0.0
+               else ZmpSupportConstraint())
+        csets = [zmp, FootstepReachabilityConstraint(),
+                 MeanVelocityLimit(vx_max, math.inf, step, 2 * step)]
+        if math.isfinite(vy_max):
+            csets.append(ComVelocityLimit(math.inf, vy_max))
         if image_constraints:
             csets.append(ImageVisibilityConstraint(cam))
         from vbdrake.locomotion.herdt import FootYawTerm, YawAngleTerm, YawJerkTerm, YawRateTerm
@@ -113,6 +127,8 @@ class VisualServoGenerator(WalkingPatternGenerator):
                      YawJerkTerm(params.yaw_jerk_weight), FootYawTerm(params.foot_yaw_weight)]
         super().__init__(params, position_terms=terms, constraint_sets=csets,
                          yaw_terms=yaw_terms, **kw)
+        if zmp_tightening > 0.0:  # the base class built a plain HerdtMpc
+            self.mpc = TightenedHerdtMpc(self.params, terms, csets, yaw_terms)
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(-1)
         self.beta, self.damping, self.ramp = visual_weight, damping_weight, ramp
