@@ -169,9 +169,12 @@ def breakdown(duration: float, period: float) -> None:
     hm.add_humanoid(plant)
     hm.add_ground(plant)
     plant.Finalize()
+    # A plant step reads the actuation of the last controller tick strictly before it (the
+    # initialization solve before the first tick): hold each from half a plant step after it.
     U = np.array(applied).T  # [initialization solve, periodic solves ...]
-    T = np.arange(U.shape[1]) * period
-    brk = np.r_[T[0] - 0.5 * period, T[1:] - 0.5 * period, T[-1] + 0.5 * period]
+    half = 0.5 * s.humanoid.plant_time_step
+    ticks = np.arange(U.shape[1] - 1) * period
+    brk = np.r_[-half, ticks + half, ticks[-1] + period + half]
     src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
         brk, np.column_stack([U, U[:, -1:]]))))
     b.Connect(src.get_output_port(), plant.get_actuation_input_port())
