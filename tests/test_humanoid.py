@@ -333,3 +333,24 @@ def test_scalar_rotation_helpers_match_their_matrix_forms():
         yaw = rng.uniform(-3.0, 3.0)
         np.testing.assert_allclose(_yaw_rotation_error(yaw, R.tolist()),
                                    rotation_error(yaw_rotation(yaw), R), atol=1e-12)
+
+
+@pytest.mark.parametrize("a, b", [(0.1, 0.0), (0.0, -0.08), (0.05, 0.05)])
+def test_tilted_sole_rotation_puts_the_sole_normal_on_the_planes(a, b):
+    """The swing sole's target on ground z = a x + b y (the footholds' roll = atan b,
+    pitch = -atan a): its z axis is the plane's normal, exactly for one slope and to second
+    order for two; its x axis keeps the yaw."""
+    import math
+
+    from vbdrake.control.wbc import tilted_rotation
+
+    yaw = 0.3
+    c, s = math.cos(yaw), math.sin(yaw)
+    # The slopes along the sole's own axes (the plane seen in the sole's yawed frame).
+    R = tilted_rotation(yaw, math.atan(b), -math.atan(a))
+    n_local = np.array([-a, -b, 1.0]) / math.sqrt(1 + a * a + b * b)
+    n_world = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ n_local
+    tol = 1e-12 if a * b == 0 else 0.5 * abs(a * b)
+    assert np.allclose(R[:, 2], n_world, atol=tol)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(yaw)

@@ -86,8 +86,11 @@ def test_a_map_too_low_is_met_by_the_early_contact_compliance(runs):
     assert not m["fell"] and m["wbc_failures"] == 0 and m["toe_stubs"] == 0
     assert max(s["z_true"] for s in landings) == pytest.approx(0.24)
     later = [s for s in landings if s["t_land"] > 2.0]  # after the first step on the map
+    # A foot met early may touch, lift a little and touch again: one placement, two landings
+    # in the measured force; count the placements.
+    placements = {(s["side"], round(s["x"], 2)) for s in later}
     nominal, _, _ = read(runs["rough-stairs"])
-    assert m["early_contacts"] >= 0.75 * len(later)  # (the correct map: a few at most)
+    assert m["early_contacts"] >= 0.75 * len(placements)  # (the correct map: a few at most)
     assert m["early_contacts"] >= nominal["early_contacts"] + 10
     for s in later:
         assert s["z_planned"] == pytest.approx(s["z_true"] - 0.015, abs=0.005)  # planned low

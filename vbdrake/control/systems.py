@@ -41,8 +41,13 @@ class WholeBodyController(LeafSystem):
         - support_phase
         - swing_foot_reference
         - foot_normal_forces
+        - foot_tilts
         output_ports:
         - actuation
+
+    ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
+    generator's output of the same name): the orientation the swing sole turns to, to land
+    flat on tilted ground; unconnected, the swing sole is held level.
     """
 
     def __init__(self, plant, foot: FootGeometry | None = None, control_period: float = 0.001,
@@ -69,6 +74,7 @@ class WholeBodyController(LeafSystem):
         self._phase_port = self.DeclareVectorInputPort("support_phase", 4)
         self._swing_port = self.DeclareVectorInputPort("swing_foot_reference", 13)
         self._force_port = self.DeclareVectorInputPort("foot_normal_forces", 2)
+        self._tilt_port = self.DeclareVectorInputPort("foot_tilts", 4)
         # State: actuation (nu); early-contact flags (2) and the phase code at the flag (1).
         self._u_index = self.DeclareDiscreteState(np.zeros(nu))
         self._flags_index = self.DeclareDiscreteState(np.zeros(3))
@@ -113,8 +119,12 @@ class WholeBodyController(LeafSystem):
             else:
                 sref = self._swing_port.Eval(context)
                 swing[side] = (sref[1:5], sref[5:9], sref[9:13])
+        tilt = None
+        if swing and self._tilt_port.HasValue(context):
+            t4 = self._tilt_port.Eval(context)
+            tilt = {"left": (float(t4[0]), float(t4[1])), "right": (float(t4[2]), float(t4[3]))}
         ref = WbcReferences(np.asarray(self._com_port.Eval(context)),
-                            np.asarray(self._yaw_port.Eval(context)), stance, swing)
+                            np.asarray(self._yaw_port.Eval(context)), stance, swing, tilt)
         res = self.qp.solve(q, v, ref, state=x)
         self.solve_ms.append(res.solve_ms)
         self.tick_ms.append(res.total_ms)

@@ -75,6 +75,15 @@ def yaw_rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def tilted_rotation(yaw: float, roll: float, pitch: float) -> np.ndarray:
+    """R_WS of a sole facing ``yaw`` on ground tilted by ``roll`` (about the sole's x) and
+    ``pitch`` (about its y): Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return yaw_rotation(yaw) @ Ry @ Rx
+
+
 _ZERO3 = np.zeros(3)
 
 
@@ -117,6 +126,7 @@ class WbcReferences:
     pelvis_yaw: np.ndarray  # (3,) yaw, rate, acceleration
     stance: tuple  # names of the stance feet
     swing: dict  # name -> (pos (4: x, y, z, yaw), vel (4), acc (4)) for swinging feet
+    swing_tilt: dict | None = None  # name -> (roll, pitch) of a swing sole (terrain); level
 
 
 @dc.dataclass
@@ -573,7 +583,11 @@ class WholeBodyQp:
             Jt[r:r + 6] = J6
             X = foot.frame.CalcPoseInWorld(ctx).GetAsMatrix34().tolist()  # [R | p]
             Vf = J6 @ v
-            e = _yaw_rotation_error(float(pos[3]), X)
+            tilt = None if ref.swing_tilt is None else ref.swing_tilt.get(foot.name)
+            if tilt is not None and (tilt[0] != 0.0 or tilt[1] != 0.0):
+                e = rotation_error(tilted_rotation(float(pos[3]), *tilt), np.array(X)[:, :3])
+            else:
+                e = _yaw_rotation_error(float(pos[3]), X)
             kp, kd = g.foot_kp, g.foot_kd
             bt[r] = kp * e[0] - kd * Vf[0] - b6[0]
             bt[r + 1] = kp * e[1] - kd * Vf[1] - b6[1]

@@ -166,7 +166,8 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     builder.Connect(plant.get_contact_results_output_port(), stubs.get_input_port())
     builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
     builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
-    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference"):
+    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference",
+                 "foot_tilts"):
         builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
     builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
     builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
