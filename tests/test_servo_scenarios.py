@@ -99,15 +99,18 @@ def test_vs_push_is_recovered(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="measured: ends 3.9 cm from the goal but with the "
-                   "feature error 0.022 above the 0.02 threshold (servo resumed twice) and "
-                   "the marker lost in some frames")
 def test_vs_humanoid_walks_to_the_pose_of_the_desired_features(tmp_path):
-    """Coupled servoing on the MultibodyPlant humanoid (head camera, whole-body control): it
-    ends standing within 5 cm of the goal, the measured CoP inside the measured support
-    polygon throughout, the marker detected in every frame, no fall."""
+    """Coupled servoing on the MultibodyPlant humanoid (head camera, whole-body control): the
+    feature error comes below the threshold for good (converged), and the humanoid ends
+    standing in double support within 5 cm and 0.05 rad of the pose the desired features were
+    rendered from, no fall, every QP and WBC solve feasible, the measured CoP inside the
+    measured support polygon throughout, the marker detected in every frame. Takes over a
+    minute (24 s simulated)."""
     m = run_scenario(load_scenario("vs-humanoid"), tmp_path, progress=False, plots=False)
-    assert not m["fell"] and m["wbc_failures"] == 0
-    assert m["cop_margin_min_m"] >= 0.0
+    assert not m["fell"] and m["wbc_failures"] == 0 and m["qp_failures"] == 0
+    assert m["converged"] and m["final_feature_error"] < 0.02
+    assert m["cop_margin_min_m"] > 0.0
     assert m["features_always_visible"]
     assert m["final_position_error_m"] <= 0.05 and m["final_yaw_error_rad"] <= 0.05
+    t = read_trajectory(tmp_path / "trajectory.csv")
+    assert t["support"][-1] == "double" and m["final_speed_mps"] < 0.02
