@@ -95,9 +95,78 @@ class SolePoses(LeafSystem):
         out.SetFromVector(vals)
 
 
+def add_humanoid_loop(builder, plant, scenario, gen, nominal_q, schedule=None, **more_logs):
+    """The closed loop around a finalized humanoid ``plant``: the CoM estimator feeding the
+    pattern generator ``gen`` (already in ``builder``), the WholeBodyController on its
+    references (foot tilts included), the foot-force estimator (its early contacts), the
+    measured sole poses, the pelvis push and the reference velocity (``schedule`` [(t, v)], by
+    default the scenario's commands); the standard loggers plus ``more_logs``. Returns
+    (systems by name, loggers)."""
+    params = scenario.walking
+    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
+        plant, params.foot, control_period=scenario.humanoid.controller_period,
+        nominal_q=nominal_q))
+    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
+    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
+    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
+    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
+    sched = scenario.command_schedule() if schedule is None else schedule
+    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
+                                                                   [v for _, v in sched]))
+    state = plant.get_state_output_port()
+    builder.Connect(state, com_est.get_input_port())
+    builder.Connect(state, soles.get_input_port())
+    builder.Connect(state, wbc.GetInputPort("estimated_state"))
+    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
+    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
+    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
+    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference",
+                 "foot_tilts"):
+        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
+    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
+    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    loggers = standard_loggers(
+        builder, scenario.control_period, com_est.get_output_port(), ffe.GetOutputPort("cop"),
+        gen, ref.get_output_port(), push.GetOutputPort("force"),
+        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
+        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"), **more_logs)
+    systems = {"wbc": wbc, "com_estimator": com_est, "foot_forces": ffe, "sole_poses": soles,
+               "push": push, "reference_velocity": ref}
+    return systems, loggers
+
+
+def add_humanoid_meshcat(builder, plant, scene_graph, meshcat, contacts: bool = True) -> None:
+    """The robot and the scene (illustration geometry) and, with ``contacts``, the contact
+    forces, in Meshcat."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+    from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                   MeshcatVisualizerParams(role=Role.kIllustration))
+    if contacts:
+        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
+                                       ContactVisualizerParams(newtons_per_meter=600.0))
+
+
+def humanoid_columns(loggers, context) -> dict:
+    """The humanoid's columns of trajectory.csv: measured CoP, pelvis height, normal forces,
+    sole poses, and the CoM height (measured and reference)."""
+    s = loggers["soles"].FindLog(context).data()
+    fn = loggers["fn"].FindLog(context).data()
+    zmp = loggers["zmp"].FindLog(context).data()
+    cols = {"cop_x": zmp[0], "cop_y": zmp[1], "pelvis_z": s[8], "fn_left": fn[0],
+            "fn_right": fn[1]}
+    for i, side in enumerate(hm.SIDES):
+        for j, k in enumerate(("x", "y", "z", "yaw")):
+            cols[f"{side}_sole_{k}"] = s[4 * i + j]
+    cols["com_z"] = loggers["com"].FindLog(context).data()[2]
+    cols["com_ref_z"] = loggers["com_ref"].FindLog(context).data()[2]
+    return cols
+
+
 def build(scenario, meshcat=None) -> BuiltDiagram:
     params = scenario.walking
-    dt = scenario.control_period
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.humanoid.plant_time_step,
@@ -113,65 +182,21 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
 
     gen = builder.AddNamedSystem("pattern_generator", WalkingPatternGenerator(
         params, initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw))
-    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
-        plant, params.foot, control_period=scenario.humanoid.controller_period, nominal_q=q0))
-    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
-    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
-    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
-    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
-    sched = scenario.command_schedule()
-    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
-                                                                   [v for _, v in sched]))
-    state = plant.get_state_output_port()
-    builder.Connect(state, com_est.get_input_port())
-    builder.Connect(state, soles.get_input_port())
-    builder.Connect(state, wbc.GetInputPort("estimated_state"))
-    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
-    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
-    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference"):
-        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
-    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
-    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
-
-    loggers = standard_loggers(
-        builder, dt, com_est.get_output_port(), ffe.GetOutputPort("cop"), gen,
-        ref.get_output_port(), push.GetOutputPort("force"),
-        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
-        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"))
+    systems, loggers = add_humanoid_loop(builder, plant, scenario, gen, q0)
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration))
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
-                                       ContactVisualizerParams(newtons_per_meter=600.0))
+        add_humanoid_meshcat(builder, plant, scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'humanoid'}")
 
-    built = BuiltDiagram(diagram, gen, com_est, loggers,
-                         systems={"plant": plant, "wbc": wbc, "q0": q0, "com0": com0})
+    built = BuiltDiagram(diagram, gen, systems["com_estimator"], loggers,
+                         systems={"plant": plant, "wbc": systems["wbc"], "q0": q0, "com0": com0})
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
                              *scenario.initial_com, scenario.initial_yaw)
 
     built.initialize = initialize
-
-    def extra_columns(context):
-        s = loggers["soles"].FindLog(context).data()
-        fn = loggers["fn"].FindLog(context).data()
-        cols = {"cop_x": loggers["zmp"].FindLog(context).data()[0],
-                "cop_y": loggers["zmp"].FindLog(context).data()[1],
-                "pelvis_z": s[8], "fn_left": fn[0], "fn_right": fn[1]}
-        for i, side in enumerate(hm.SIDES):
-            for j, k in enumerate(("x", "y", "z", "yaw")):
-                cols[f"{side}_sole_{k}"] = s[4 * i + j]
-        return cols
-
-    built.extra_columns = extra_columns
+    built.extra_columns = lambda context: humanoid_columns(loggers, context)
 
     def extra_metrics(table, context):
         return humanoid_metrics(scenario, table, context, built)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from vbdrake.control import humanoid_model as hm
-from vbdrake.scenarios import BuiltDiagram, _zoh_source, standard_loggers
+from vbdrake.scenarios import BuiltDiagram
 from vbdrake.vision import scenes
 from vbdrake.vision import stereo as st
 
@@ -114,11 +114,10 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.framework import DiagramBuilder
 
-    from vbdrake.control.experiment import PelvisPush, SolePoses
-    from vbdrake.control.systems import (
-        CenterOfMassEstimator,
-        FootForceEstimator,
-        WholeBodyController,
+    from vbdrake.control.experiment import (
+        add_humanoid_loop,
+        add_humanoid_meshcat,
+        humanoid_columns,
     )
     from vbdrake.locomotion.systems import WalkingPatternGenerator
     from vbdrake.terrain.systems import CameraPoses, TerrainPatternGenerator, ToeStubMonitor
@@ -126,7 +125,6 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     rough, cfg, params = scenario.rough, scenario.reconstruction, scenario.walking
     rough.validate()
     cfg.validate()
-    dt = scenario.control_period
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=scenario.humanoid.plant_time_step,
@@ -148,30 +146,11 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     else:
         gen = WalkingPatternGenerator(params, **common)
     gen = builder.AddNamedSystem("pattern_generator", gen)
-    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
-        plant, params.foot, control_period=scenario.humanoid.controller_period, nominal_q=q0))
-    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
-    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
-    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
-    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
+    loop, loggers = add_humanoid_loop(builder, plant, scenario, gen, q0)
+    wbc = loop["wbc"]
     stubs = builder.AddNamedSystem("toe_stubs", ToeStubMonitor(plant, scene_graph))
-    sched = scenario.command_schedule()
-    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
-                                                                   [v for _, v in sched]))
-    state = plant.get_state_output_port()
-    for sys_ in (com_est, soles):
-        builder.Connect(state, sys_.get_input_port())
-    builder.Connect(state, wbc.GetInputPort("estimated_state"))
-    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
     builder.Connect(plant.get_contact_results_output_port(), stubs.get_input_port())
-    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
-    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference",
-                 "foot_tilts"):
-        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
-    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
-    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    state = plant.get_state_output_port()
 
     systems = {"plant": plant, "wbc": wbc, "q0": q0, "boxes": boxes, "stubs": stubs,
                "scene_graph": scene_graph}
@@ -196,27 +175,14 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
         builder.Connect(cam.get_output_port(), est.GetInputPort("X_WC_odometry"))
         builder.Connect(est.GetOutputPort("heightmap"), gen.get_height_map_input_port())
         systems.update({"stereo": stereo, "estimator": est, "camera_odometry": cam,
-                        "left_camera": left, "right_camera": right})
-
-    loggers = standard_loggers(
-        builder, dt, com_est.get_output_port(), ffe.GetOutputPort("cop"), gen,
-        ref.get_output_port(), push.GetOutputPort("force"),
-        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
-        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"))
-    if rough.perception:
-        systems["camera_true_log"] = _log(builder, systems["camera_odometry"].get_output_port(),
-                                      cfg.camera_period, "camera_true")
+                        "left_camera": left, "right_camera": right,
+                        "camera_true_log": _log(builder, cam.get_output_port(), period,
+                                                "camera_true")})
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration))
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
-                                       ContactVisualizerParams(newtons_per_meter=600.0))
+        add_humanoid_meshcat(builder, plant, scene_graph, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'rough'}")
-    built = BuiltDiagram(diagram, gen, com_est, loggers, systems=systems)
+    built = BuiltDiagram(diagram, gen, loop["com_estimator"], loggers, systems=systems)
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
@@ -237,21 +203,6 @@ def _log(builder, port, period, name):
     logger = LogVectorOutput(port, builder, period)
     logger.set_name(f"log_{name}")
     return logger
-
-
-def humanoid_columns(loggers, context) -> dict:
-    s = loggers["soles"].FindLog(context).data()
-    fn = loggers["fn"].FindLog(context).data()
-    zmp = loggers["zmp"].FindLog(context).data()
-    cols = {"cop_x": zmp[0], "cop_y": zmp[1], "pelvis_z": s[8], "fn_left": fn[0],
-            "fn_right": fn[1]}
-    for i, side in enumerate(hm.SIDES):
-        for j, k in enumerate(("x", "y", "z", "yaw")):
-            cols[f"{side}_sole_{k}"] = s[4 * i + j]
-    com = loggers["com"].FindLog(context).data()
-    cols["com_z"] = com[2]
-    cols["com_ref_z"] = loggers["com_ref"].FindLog(context).data()[2]
-    return cols
 
 
 def landed_footsteps(scenario, table, built, context) -> list[dict]:

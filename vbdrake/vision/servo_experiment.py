@@ -233,14 +233,12 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     VisualServoGenerator (closed loop on the estimated CoM) -> WholeBodyController -> plant;
     the humanoid kind's estimators, push and loggers (vbdrake.control.experiment)."""
     from vbdrake.control import humanoid_model as hm
-    from vbdrake.control.experiment import PelvisPush, SolePoses, humanoid_metrics
-    from vbdrake.control.systems import (
-        CenterOfMassEstimator,
-        FootForceEstimator,
-        WholeBodyController,
+    from vbdrake.control.experiment import (
+        add_humanoid_loop,
+        add_humanoid_meshcat,
+        humanoid_columns,
+        humanoid_metrics,
     )
-    from vbdrake.scenarios import _zoh_source, standard_loggers
-    from vbdrake.terrain.experiment import humanoid_columns
     from vbdrake.terrain.systems import CameraPoses
     from vbdrake.vision.features import FeatureEstimator
 
@@ -248,10 +246,8 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     if cfg.scheme != "coupled":
         raise ValueError(f"servo.robot humanoid runs the coupled scheme, got {cfg.scheme!r}")
     cam = CameraParameters()
-    params = scenario.walking
     poster = poster_of(cfg)
     s_star, Z_star = humanoid_desired_features(scenario, cam)
-    dt = scenario.control_period
     builder = DiagramBuilder()
     plant, sg = _humanoid_scene(scenario, builder, poster)
     ctx0 = plant.CreateDefaultContext()
@@ -260,26 +256,8 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
 
     gen = builder.AddNamedSystem("pattern_generator", _coupled_generator(scenario, cam, s_star,
                                                                          poster))
-    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
-        plant, params.foot, control_period=scenario.humanoid.controller_period, nominal_q=q0))
-    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
-    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
-    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
-    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
     cams = builder.AddNamedSystem("camera_pose", CameraPoses(plant))
-    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([0.0], [np.zeros(3)]))
-    state = plant.get_state_output_port()
-    for sys_ in (com_est, soles, cams):
-        builder.Connect(state, sys_.get_input_port())
-    builder.Connect(state, wbc.GetInputPort("estimated_state"))
-    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
-    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
-    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference"):
-        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
-    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
-    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    builder.Connect(plant.get_state_output_port(), cams.get_input_port())
     sensor = _head_camera(builder, plant, sg, cam)
     est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
         cam, poster, period=cfg.camera_period))
@@ -290,23 +268,18 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     builder.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
     builder.Connect(stab.get_output_port(), gen.get_features_input_port())
 
-    loggers = standard_loggers(
-        builder, dt, com_est.get_output_port(), ffe.GetOutputPort("cop"), gen,
-        ref.get_output_port(), push.GetOutputPort("force"),
-        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
-        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"),
+    # The servo walks on its visual term: a zero reference velocity.
+    loop, loggers = add_humanoid_loop(
+        builder, plant, scenario, gen, q0, schedule=[(0.0, np.zeros(3))],
         features=stab.get_output_port(), raw_features=est.get_output_port(),
         X_WC=cams.get_output_port())
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-
-        MeshcatVisualizer.AddToBuilder(builder, sg, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration))
+        add_humanoid_meshcat(builder, plant, sg, meshcat, contacts=False)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'vs-humanoid'}")
-    built = BuiltDiagram(diagram, gen, com_est, loggers,
-                         systems={"plant": plant, "wbc": wbc, "q0": q0, "estimator": est,
-                                  "sensor": sensor})
+    built = BuiltDiagram(diagram, gen, loop["com_estimator"], loggers,
+                         systems={"plant": plant, "wbc": loop["wbc"], "q0": q0,
+                                  "estimator": est, "sensor": sensor})
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
