@@ -221,11 +221,12 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     or None to continue the plan. The initial acceleration is the one the ZMP applied now
     implies, c_ddot = (g / c_z)(c - z) (eq. 3.5): the ZMP stays continuous from tick to tick
     and a push shows up where it physically acts, in the CoM position and velocity.
-    ``terrain``: None (flat ground at z = 0) or an object with ``landing(side, pose) ->
-    (z, roll, pitch)`` (the ground's height and tilt at a landing target (x, y, yaw)) and ``swing_apex(side, start, z_start,
-    target) -> z`` (the height the sole passes at, fixed at lift-off), and ``horizontal_delay`` and
-    ``horizontal_early`` (s: the swing's forward motion starts that late and ends that early) (:class:`~vbdrake.locomotion.
-    footholds.FootholdPlanner`).
+    ``terrain``: None (flat ground at z = 0) or a
+    :class:`~vbdrake.locomotion.footholds.FootholdPlanner`-like object with
+    ``landing(side, pose) -> (z, roll, pitch)`` (the ground's height and tilt at a landing
+    target (x, y, yaw)), ``swing_apex(side, start, z_start, target) -> z`` (the height the
+    sole passes at, fixed at lift-off), and ``horizontal_delay`` and ``horizontal_early`` (s:
+    the swing's forward motion starts that late and ends that early).
     """
     p = mpc.params
     ref = np.asarray(reference_velocity, float)
