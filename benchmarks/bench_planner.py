@@ -15,7 +15,13 @@ the 20-seed in-place-rotation comparison of planner-noise against planner-holono
    default the scenarios' 90 s), two processes; prints each seed's ``in_place_rotations``
    (and whether it fell or reached the goal) and the sums.
 
-Run: ``python benchmarks/bench_planner.py [--reps 7] [--ticks 300] [--rotations 20]``.
+4. ``--path``: the CoM path of planner-field against its peer, a straight walk of the same
+   gait (walk-forward at the field's nominal speed, start to stop) over the synthesis'
+   optimal length: the raw 5 ms CoM path and the gait-averaged one (one gait cycle), each
+   against its chord and against the optimal length. The straight walk has no turn, no cusp
+   and no bearing limit, so its raw ratio is what the gait's sway alone costs.
+
+Run: ``python benchmarks/bench_planner.py [--reps 7] [--ticks 300] [--rotations 20] [--path]``.
 """
 
 from __future__ import annotations
@@ -168,6 +174,42 @@ def bench_rotations(n: int, duration: float | None, workers: int) -> None:
     print(f"sum: noise {sums[0]}, holonomic {sums[1]}; holonomic fewer on {fewer} of {n} seeds")
 
 
+def _walk_lengths(traj, window: int) -> tuple[float, float, float]:
+    from vbdrake.planning.experiment import gait_averaged, polyline_length
+
+    xy = np.column_stack([traj["com_x"], traj["com_y"]])
+    chord = float(np.hypot(*(xy[-1] - xy[0])))
+    return polyline_length(xy), polyline_length(gait_averaged(xy, window)), chord
+
+
+def bench_path() -> None:
+    from vbdrake.scenarios import load_scenario, run_scenario
+
+    with tempfile.TemporaryDirectory() as d:
+        sc = load_scenario("planner-field")
+        m = run_scenario(sc, d, progress=False, plots=False)
+        optimal = m["optimal_length_m"]
+        v = sc.planner.nominal_speed
+        window = round(2 * sc.walking.step_period / 0.005)
+        stop = round(optimal / v + sc.walking.initial_double_support, 1)
+        peer = load_scenario("walk-forward", [f"reference_velocity=[{v},0,0]",
+                                              f"stop_time={stop}", f"duration={stop + 4}"])
+        run_scenario(peer, os.path.join(d, "peer"), progress=False, plots=False)
+        traj = np.genfromtxt(os.path.join(d, "peer", "trajectory.csv"), delimiter=",",
+                             names=True)
+    raw, avg, chord = _walk_lengths(traj, window)
+    print(f"\nCoM path at {v} m/s, optimal length {optimal:.3f} m (raw: every 5 ms sample; "
+          f"averaged: over one gait cycle)")
+    print(f"{'run':44s} {'raw m':>7s} {'avg m':>7s} {'raw/opt':>8s} {'avg/opt':>8s}")
+    print(f"{'planner-field (to the goal, in view)':44s} {m['com_path_length_raw_m']:7.3f} "
+          f"{m['path_length_m']:7.3f} {m['com_path_length_raw_m'] / optimal:8.3f} "
+          f"{m['path_length_m'] / optimal:8.3f}")
+    print(f"{'peer: straight walk, start to stop':44s} {raw:7.3f} {avg:7.3f} "
+          f"{raw / chord:8.3f} {avg / chord:8.3f}   (against its chord {chord:.3f} m)")
+    print(f"planner-field raw / straight walk raw: "
+          f"{m['com_path_length_raw_m'] / (raw * optimal / chord):.3f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=7)
@@ -176,12 +218,16 @@ def main(argv=None) -> int:
                     help="also compare planner-noise / planner-holonomic on seeds 1..N")
     ap.add_argument("--duration", type=float, default=None, help="s per seeded run")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--path", action="store_true",
+                    help="also compare planner-field's CoM path with a straight walk's")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     bench_grid(args.reps)
     bench_term(args.reps, args.ticks)
     if args.rotations:
         bench_rotations(args.rotations, args.duration, args.workers)
+    if args.path:
+        bench_path()
     return 0
 
 

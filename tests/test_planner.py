@@ -523,10 +523,14 @@ def test_planner_field_reaches_the_goal_keeping_the_landmark_in_view(field_run):
 def test_planner_field_com_path_is_within_ten_percent_of_the_optimal_length(field_run):
     m, traj, _, _ = field_run
     assert m["optimal_length_m"] == pytest.approx(shortest_path(START, GOAL, LANDMARK, PHI).length)
-    # path_length_m: the CoM path averaged over one gait cycle (the sway averages out)
+    # path_length_m: the CoM path averaged over one gait cycle (the sway averages out). The
+    # raw 5 ms path is not within 10 %: a straight walk of the same length with this gait
+    # already has a raw CoM path 17 % longer than its chord (benchmarks/bench_planner.py
+    # --path), so no planner can bring it there.
     assert m["path_length_m"] <= 1.10 * m["optimal_length_m"]
-    # and the sway is all that the raw 5 ms path adds to it
-    assert m["path_length_m"] < m["com_path_length_raw_m"]
+    xy = np.column_stack([traj["com_x"], traj["com_y"]])
+    assert m["com_path_length_raw_m"] == pytest.approx(
+        float(np.sum(np.hypot(*np.diff(xy, axis=0).T))), rel=1e-6)
 
 
 def test_planner_obstacles_reaches_the_goal_without_entering_an_obstacle(obstacles_run):

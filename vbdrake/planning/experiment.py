@@ -224,7 +224,8 @@ def _extra_columns(built, logs, plan: PlannerPlan, context) -> dict:
 
 def gait_averaged(xy: np.ndarray, window: int) -> np.ndarray:
     """The CoM path averaged over a moving window of one gait cycle (two steps): the lateral
-    sway (a few cm each step, 20 % of the raw length on a straight walk) averages out."""
+    sway (8.6 cm peak to peak, 15 % of the raw length on a straight walk at 0.2 m/s) averages
+    out."""
     w = max(1, int(window))
     if len(xy) < 2 or w == 1:
         return xy
