@@ -560,21 +560,30 @@ class TsdfVolume:
         ys = np.arange(y_range[0] + cell / 2, y_range[1], cell)
         ix = np.clip(np.rint((xs - lo[0]) / v).astype(int), 0, self.shape[0] - 1)
         iy = np.clip(np.rint((ys - lo[1]) / v).astype(int), 0, self.shape[1] - 1)
-        F = self.tsdf[:, iy][:, :, ix]  # (nz, ny', nx')
-        Wt = self.weight[:, iy][:, :, ix]
-        known = Wt > max(min_weight, 0.0)
-        above, below = F[1:], F[:-1]
-        cross = (above > 0) & (below <= 0) & known[1:] & known[:-1]
-        nz = cross.shape[0]
-        top = nz - 1 - np.argmax(cross[::-1], axis=0)  # highest crossing index (below cell)
-        has = cross.any(axis=0)
-        jj, ii = np.meshgrid(np.arange(len(ys)), np.arange(len(xs)), indexing="ij")
-        fb = below[top, jj, ii]
-        fa = above[top, jj, ii]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z = lo[2] + v * (top + fb / (fb - fa))
-        z = np.where(has, z, np.nan)
+        z = np.empty((len(ys), len(xs)))
+        _heightmap_columns(self.tsdf, self.weight, ix, iy, max(min_weight, 0.0),
+                           float(lo[2]), float(v), z)
         return xs, ys, z
+
+
+@nb.njit(cache=True, nogil=True)
+def _heightmap_columns(tsdf, weight, ix, iy, min_weight, z0, voxel, out):
+    """out[j, i]: the highest + to - crossing going down the column (ix[i], iy[j]) of F
+    ([iz, iy, ix]) between two voxels both fused with weight above ``min_weight``, linearly
+    interpolated (z0 + voxel (k + F_k / (F_k - F_k+1)), k the lower voxel); NaN if none."""
+    nz = tsdf.shape[0]
+    for j in range(iy.shape[0]):
+        y = iy[j]
+        for i in range(ix.shape[0]):
+            x = ix[i]
+            out[j, i] = np.nan
+            for k in range(nz - 2, -1, -1):
+                fa = tsdf[k + 1, y, x]
+                fb = tsdf[k, y, x]
+                if (fa > 0.0 and fb <= 0.0 and weight[k + 1, y, x] > min_weight
+                        and weight[k, y, x] > min_weight):
+                    out[j, i] = z0 + voxel * (k + fb / (fb - fa))
+                    break
 
 
 # ----------------------------------------------------------------------------------------
