@@ -72,8 +72,9 @@ def test_corners_match_the_projection_of_the_marker(rendered):
         # Depth by PnP: within 4 % (a 34-pixel marker at 4 m), better up close.
         np.testing.assert_allclose(Z, true_Z, rtol=0.04)
     errors = np.array(errors)
-    # Measured on these renders: median 0.49 px, max 0.91 px (no anti-aliasing).
-    assert np.median(errors) < 0.75 and errors.max() < 1.5
+    # Measured on these renders: median 0.10 px, max 0.39 px (no anti-aliasing), against
+    # the corners on the poster's front face (on its centre plane, 5 mm behind: 0.49 / 0.91).
+    assert np.median(errors) < 0.2 and errors.max() < 0.6
 
 
 def test_estimator_outputs_features_and_flags_a_lost_target(rendered):

@@ -36,6 +36,7 @@ class PosterConfig:
     size: float = 0.30  # m, poster side
     marker_fraction: float = 0.75  # marker side / poster side (the rest: white border)
     marker_id: int = 0
+    thickness: float = 0.01  # m: a board, the marker printed on both faces
 
     @property
     def marker_size(self) -> float:
@@ -43,12 +44,14 @@ class PosterConfig:
 
     def marker_corners_W(self) -> np.ndarray:
         """The marker's corners in the world (4, 3) in the detector's order as seen from the
-        front: top-left, top-right, bottom-right, bottom-left."""
+        front: top-left, top-right, bottom-right, bottom-left. They lie on the front face,
+        ``thickness / 2`` in front of ``center`` (on the centre plane they project up to
+        0.4 px off at 2-4 m)."""
         n = np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])  # outward normal
         right = np.cross([0.0, 0.0, 1.0], n)  # the viewer's right, facing the poster (up x n)
         up = np.array([0.0, 0.0, 1.0])
         h = 0.5 * self.marker_size
-        c = np.asarray(self.center, float)
+        c = np.asarray(self.center, float) + 0.5 * self.thickness * n
         return np.array([c - h * right + h * up, c + h * right + h * up,
                          c + h * right - h * up, c - h * right - h * up])
 
@@ -73,7 +76,8 @@ def detect_corners(rgb: np.ndarray, marker_id: int = 0) -> np.ndarray | None:
     integers), or None when it is not found."""
     gray = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2GRAY)
     params = cv2.aruco.DetectorParameters()
-    # AprilTag refinement measured best on Drake renders (median 0.49 px vs 0.65 px subpix).
+    # AprilTag refinement measured best on Drake renders: median 0.16 px, max 0.68 px against
+    # 0.91 / 1.77 px with CORNER_REFINE_SUBPIX (12 poses 2-4 m from the poster, 640 x 480).
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(DICTIONARY), params)
     corners, ids, _ = detector.detectMarkers(gray)
@@ -163,7 +167,7 @@ def add_poster(scene_graph, poster: PosterConfig, source_name: str = "poster"):
 
     source = scene_graph.RegisterSource(source_name)
     X_WP = RigidTransform(RotationMatrix.MakeZRotation(poster.yaw), poster.center)
-    geom = GeometryInstance(X_WP, Box(0.01, poster.size, poster.size), "poster")
+    geom = GeometryInstance(X_WP, Box(poster.thickness, poster.size, poster.size), "poster")
     perception = PerceptionProperties()
     perception.AddProperty("phong", "diffuse_map", str(marker_texture(poster)))
     perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
