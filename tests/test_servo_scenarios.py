@@ -98,6 +98,40 @@ def test_vs_push_is_recovered(tmp_path):
     assert m["final_position_error_m"] <= 0.08
 
 
+def test_after_convergence_the_robot_stands_in_double_support(tmp_path):
+    """Once converged the robot stops and stays standing: vs-rotation run 10 s past its 30 s
+    (converged at about 30.5 s). From the last landing to the end: both feet down, the ZMP
+    inside the double-support polygon no closer to its edge than the walking margin, the CoM
+    at rest well inside it (the standing margin), no fall, the features still converged.
+    (With the visual term pulling the CoM to the polygon's edge, towards a goal outside it,
+    this run fell at 35 s.)"""
+    from vbdrake.locomotion.support import signed_distance_to_polygon, support_polygon
+    from vbdrake.parameters import WalkingParameters
+    from vbdrake.viz.plots import read_footsteps
+
+    sc = load_scenario("vs-rotation", ["duration=40.0"])
+    m = run_scenario(sc, tmp_path, progress=False, plots=False)
+    assert not m["fell"] and m["converged"] and m["final_feature_error"] < 0.02
+    t = read_trajectory(tmp_path / "trajectory.csv")
+    t_last = float(np.max(read_footsteps(tmp_path / "footsteps.csv")["t_land"]))
+    after = t["t"] > t_last
+    assert t["t"][-1] - t_last >= 8.0  # standing for the last 8 s at least
+    assert np.all(t["support"][after] == "double")
+    p = WalkingParameters()
+    zmp, com = [], []
+    for i in np.nonzero(after)[0]:
+        poly = support_polygon("double", (t["left_x"][i], t["left_y"][i], t["left_yaw"][i]),
+                               (t["right_x"][i], t["right_y"][i], t["right_yaw"][i]), p.foot)
+        zmp.append(signed_distance_to_polygon((t["zmp_x"][i], t["zmp_y"][i]), poly))
+        com.append(signed_distance_to_polygon((t["com_x"][i], t["com_y"][i]), poly))
+    zmp, com = np.array(zmp), np.array(com)
+    assert zmp.min() >= min(p.zmp_margin_x, p.zmp_margin_y) - 1e-6
+    last5 = t["t"][after] > t["t"][-1] - 5.0
+    margin = min(p.zmp_margin_x, p.zmp_margin_y) + sc.servo.standing_margin
+    assert com[last5].min() >= margin - 0.005
+    assert np.all(np.hypot(t["comd_x"], t["comd_y"])[after][last5] < 0.01)
+
+
 @pytest.mark.slow
 def test_vs_humanoid_walks_to_the_pose_of_the_desired_features(tmp_path):
     """Coupled servoing on the MultibodyPlant humanoid (head camera, whole-body control): the

@@ -220,7 +220,7 @@ class ZmpCentringTerm:
     def matrices(self, pb: HorizonProblem):
         # Residual per axis: [Uz, -V] (j, F) + (Sz c_hat - zref_const); Q depends on V only.
         pm, w = pb.pm, self.weight
-        key = (pb.n, pb.V.tobytes())
+        key = (pb.n, pb.V.tobytes(), w)  # the weight may change between ticks
         if getattr(self, "_key", None) != key:
             Mb = np.hstack([pm.Uz, -pb.V])  # (N, N + m) on (jerks, footsteps) of one axis
             Qb = w * (Mb.T @ Mb)

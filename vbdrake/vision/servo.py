@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint
 from vbdrake.parameters import CameraParameters
 
 
@@ -155,9 +156,41 @@ def interaction_estimate(kind: str, s, Z, s_star, Z_star, cam: CameraParameters)
 # ----------------------------------------------------------------------------------------
 # Terms of the pattern generator's QP (the coupled scheme)
 # ----------------------------------------------------------------------------------------
-def _feature_affine(pb, cam: CameraParameters):
+def final_stance_samples(pb):
+    """The horizon samples after the last landing of a stop, and the affine map of the middle
+    of the two feet the robot will stand on then: (samples (q,), Mx (n,), rx, My (n,), ry) with
+    middle = (Mx x + rx, My x + ry); None if no stop's last landing is in the horizon.
+
+    The stop takes the step in progress and one more (:class:`~vbdrake.locomotion.timing.
+    GaitSchedule`): its last two footsteps are QP variables, or the stance foot (fixed) and the
+    last one. Standing, the CoM comes to rest over the middle of its feet."""
+    landings = pb.schedule.landings
+    if not landings:
+        return None
+    t_last = landings[-1].t_land
+    samples = np.nonzero(np.asarray(pb.schedule.times) > t_last + 1e-9)[0]
+    if len(samples) == 0:
+        return None
+    m = len(landings)
+    Mx, My = np.zeros(pb.n), np.zeros(pb.n)
+    Mx[pb.fx.start + m - 1] = My[pb.fy.start + m - 1] = 0.5
+    rx = ry = 0.0
+    if m >= 2:
+        Mx[pb.fx.start + m - 2] = My[pb.fy.start + m - 2] = 0.5
+    else:  # the other foot is the stance foot, fixed
+        fixed = pb.feet[pb.schedule.support0]
+        rx, ry = 0.5 * fixed[0], 0.5 * fixed[1]
+    return samples, Mx, rx, My, ry
+
+
+def _feature_affine(pb, cam: CameraParameters, final_stance: bool = False):
     """(M (2k N, n), r (2k N)): the predicted features over the horizon as M x + r, from the
-    measurement in ``pb.extras['features']`` (keys s (k, 2), Z (k,), com (2), yaw)."""
+    measurement in ``pb.extras['features']`` (keys s (k, 2), Z (k,), com (2), yaw).
+
+    ``final_stance``: at the samples after a stop's last landing (:func:`final_stance_samples`)
+    the camera is placed over the middle of the last two footsteps, where the CoM comes to
+    rest once standing, instead of at the CoM, which then is still swaying onto the last foot:
+    the visual error there is that of the pose the robot will stand in."""
     f = pb.extras["features"]
     A, B, C = feature_prediction_map(f["s"], f["Z"], f["com"], f["yaw"], pb.trunk_yaw, cam,
                                      pb.params.com_height)
@@ -165,12 +198,19 @@ def _feature_affine(pb, cam: CameraParameters):
     X0 = pm.Sp @ pb.c_hat_x  # free response of the CoM positions, eq. 3.10
     Y0 = pm.Sp @ pb.c_hat_y
     k2, N = A.shape
+    Px = np.zeros((N, pb.n)); Px[:, pb.jx] = pm.Up
+    Py = np.zeros((N, pb.n)); Py[:, pb.jy] = pm.Up
+    final = final_stance_samples(pb) if final_stance else None
+    if final is not None:
+        q, mx, rx, my, ry = final
+        Px[q], Py[q] = mx, my
+        X0, Y0 = X0.copy(), Y0.copy()
+        X0[q], Y0[q] = rx, ry
     M = np.zeros((k2 * N, pb.n))
     r = np.zeros(k2 * N)
     for l in range(k2):
         rows = slice(l * N, (l + 1) * N)
-        M[rows, pb.jx] = A[l][:, None] * pm.Up
-        M[rows, pb.jy] = B[l][:, None] * pm.Up
+        M[rows] = A[l][:, None] * Px + B[l][:, None] * Py
         r[rows] = A[l] * X0 + B[l] * Y0 + C[l]
     return M, r
 
@@ -179,6 +219,11 @@ class VisualFeatureTerm:
     """(beta/2) sum_l ||S_l^m - S_l^d||^2 over the horizon (eq. 4.10 with eq. 4.16, W = I).
 
     Inactive (zero) when the features are not visible; the generator then stops the robot.
+    ``stopping`` (set by the generator once the features have converged): the error is that
+    of the camera over the middle of the final stance at the samples after the stop's last
+    landing (:func:`_feature_affine`), and only those; the last footsteps are placed where the
+    robot, standing centred on them, sees the desired features, and the CoM is left to the
+    stop (no pull towards the features at the extremes of its sway).
     """
 
     name = "visual_features"
@@ -187,16 +232,78 @@ class VisualFeatureTerm:
         self.weight = weight
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(-1)
+        self.stopping = False
+        self.stop_gain = 10.0
 
     def matrices(self, pb):
         f = pb.extras.get("features")
         if f is None or not f.get("visible", False) or self.weight == 0.0:
             return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
-        M, r = _feature_affine(pb, self.cam)
+        M, r = _feature_affine(pb, self.cam, final_stance=self.stopping)
         N = pb.N
         r = r - np.repeat(self.s_star, N)  # the desired features, constant over the horizon
-        w = self.weight
+        final = final_stance_samples(pb) if self.stopping else None
+        if final is not None:  # stopping: only the final stance's error
+            keep = np.zeros(N, bool)
+            keep[final[0]] = True
+            keep = np.tile(keep, len(r) // N)
+            M, r = M[keep], r[keep]
+            # A terminal cost: weighted as if it covered the horizon, stop_gain times over
+            # (1: vs-coupled stopped 3.3 cm off, 0.0196 in the features; 5: 2.2 cm, 0.012;
+            # 20: 1.6 cm, 0.008; the jerks of the stop steps are what it is traded against).
+            w = self.weight * self.stop_gain * N / len(final[0])
+        else:
+            w = self.weight
         return w * (M.T @ M), w * (M.T @ r), 0.5 * w * float(r @ r)
+
+
+class FinalStanceRestTerm:
+    """(w/2) sum ||c_dot_j||^2 over the samples after a stop's last landing
+    (:func:`final_stance_samples`): the stop ends with the CoM at rest over the final stance.
+    The servo's stop places its last footsteps by the error of the final stance alone, and
+    without this the CoM swung onto a wide last step at up to 0.37 m/s (vs-compare) and
+    swayed on in the final double support. Zero when not stopping."""
+
+    name = "final_stance_rest"
+
+    def __init__(self, weight: float = 1.0):
+        self.weight = weight
+        self.stopping = False
+
+    def matrices(self, pb):
+        Q = np.zeros((pb.n, pb.n)); b = np.zeros(pb.n); c = 0.0
+        final = final_stance_samples(pb) if self.stopping and self.weight > 0.0 else None
+        if final is None:
+            return Q, b, c
+        q, w = final[0], self.weight
+        Mx, rx, My, ry = pb.com_velocity_map()
+        for M, r in ((Mx[q], rx[q]), (My[q], ry[q])):
+            Q += w * (M.T @ M); b += w * (M.T @ r); c += 0.5 * w * float(r @ r)
+        return Q, b, c
+
+
+class StandingMarginConstraint(TightenedZmpSupportConstraint):
+    """Standing after the stop (``active``, set by the generator): the ZMP inside the support
+    polygon of both feet shrunk by ``margin`` more than the walking margins, from the second
+    sample on (:class:`~vbdrake.locomotion.herdt.TightenedZmpSupportConstraint`; the first
+    sample keeps the plain polygon, room for the measured state to be off the plan, and
+    :class:`~vbdrake.locomotion.herdt.TightenedHerdtMpc` drops the margin for a tick that is
+    infeasible with it, after a push). The CoM at rest is over its ZMP: the visual term may
+    lean it within the stance, never to where a small disturbance tips it over the polygon's
+    edge. No rows otherwise."""
+
+    name = "standing_margin"
+
+    def __init__(self, margin: float = 0.025):
+        super().__init__(margin)
+        self.margin = margin
+        self.active = False
+
+    def matrices(self, pb):
+        if (not self.active or self.margin <= 0.0
+                or np.any(np.asarray(pb.schedule.support_index) >= 0)):
+            return np.zeros((0, pb.n)), np.zeros(0), np.zeros(0)
+        return super().matrices(pb)
 
 
 class ImageVisibilityConstraint:

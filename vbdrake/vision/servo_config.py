@@ -21,6 +21,14 @@ class ServoConfig:
     # approaches the goal as a first-order lag (vs-compare: 23 steps instead of 14).
     damping_weight: float = 0.04
     standing_damping: float = 0.1  # velocity term with the visual one in the final double support
+    # The stop once converged (VisualServoGenerator): the last two footsteps placed by the
+    # error of the final stance, a terminal cost stop_gain times the horizon's weight; then,
+    # standing, the ZMP held standing_margin (m) further inside the support polygon than the
+    # walking margins while the visual term leans the CoM within the stance; the servo walks
+    # again only if the error, at rest, is above restart_error (default 2 x converged_error).
+    stop_gain: float = 10.0
+    standing_margin: float = 0.025
+    restart_error: float | None = None
     ramp: float = 1.6  # s over which the visual weight rises from zero
     # Walking speed limits. Forward, both schemes: 0.3 m/s mean over a step (0.24 m per 0.8 s
     # step, under the 0.28 m reach), the coupled MPC's MeanVelocityLimit and the clip of the

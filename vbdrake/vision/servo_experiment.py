@@ -166,6 +166,8 @@ def _coupled_generator(scenario, cam, s_star, poster):
         scenario.walking, cam, s_star, visual_weight=cfg.visual_weight,
         damping_weight=cfg.damping_weight, ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
         standing_damping=cfg.standing_damping, image_constraints=cfg.image_constraints,
+        stop_gain=cfg.stop_gain, standing_margin=cfg.standing_margin,
+        restart_error=cfg.restart_error,
         zmp_tightening=cfg.zmp_tightening,
         converged_error=cfg.converged_error, marker_size=poster.marker_size,
         initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)

@@ -23,7 +23,9 @@ from vbdrake.locomotion.herdt import (
 from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.vision.servo import (
+    FinalStanceRestTerm,
     ImageVisibilityConstraint,
+    StandingMarginConstraint,
     VisualFeatureTerm,
     ibvs_planar_velocity,
     interaction_estimate,
@@ -79,10 +81,13 @@ class VisualServoGenerator(WalkingPatternGenerator):
     sideways the instantaneous velocity, :class:`~vbdrake.locomotion.herdt.ComVelocityLimit`,
     above the sway's peak). It walks while the feature
     error is above the threshold; then it takes the step in progress and one more and stands in
-    double support, the visual term still placing those last footsteps and the CoM over them
-    (so the robot stops where the features are, not a stopping distance beyond). Features lost
-    make it slow down and stop (velocity term to zero, no visual term), and walking resumes
-    when they return.
+    double support: those last footsteps are placed by the visual error of the final stance
+    (the camera over the middle of the feet, where the CoM comes to rest; so the robot stops
+    where the features are, not a stopping distance beyond), the CoM brought to rest over them;
+    standing, the ZMP is held ``standing_margin`` inside the support polygon while the visual
+    term leans the CoM within it (:meth:`tick_options`). It walks again only for an error above
+    ``restart_error`` at rest. Features lost make it slow down and stop (velocity term to zero,
+    no visual term), and walking resumes when they return.
 
     ``damping_weight``: a velocity-to-zero term while servoing (eq. 4.17 has none; with one,
     the visual gradient is balanced by a velocity penalty and the robot approaches the goal as
@@ -103,11 +108,15 @@ class VisualServoGenerator(WalkingPatternGenerator):
                  vx_max: float = 0.3, vy_max: float = 0.35, image_constraints: bool = True,
                  converged_error: float = 0.02, marker_size: float | None = None,
                  yaw_weight: float = 1.0, track_theta0: bool = True,
-                 standing_damping: float = 0.1, zmp_tightening: float = 0.0, **kw):
+                 standing_damping: float = 0.1, standing_margin: float = 0.025,
+                 stop_gain: float = 10.0, restart_error: float | None = None,
+                 zmp_tightening: float = 0.0, **kw):
         terms = default_position_terms(params)
         self.velocity_term = terms[1]
         self.visual_term = VisualFeatureTerm(visual_weight, cam, s_star)
         terms.append(self.visual_term)
+        self.rest_term = FinalStanceRestTerm(params.velocity_weight)
+        terms.append(self.rest_term)
         step = max(1, int(round(params.step_period / params.sampling_period)))
         # The ZMP constraint: the soles, or with zmp_tightening > 0 the soles shrunk by that
         # much from the second sample on, dropped for a tick only when it is infeasible
@@ -120,6 +129,8 @@ class VisualServoGenerator(WalkingPatternGenerator):
             csets.append(ComVelocityLimit(math.inf, vy_max))
         if image_constraints:
             csets.append(ImageVisibilityConstraint(cam))
+        self.standing_margin = StandingMarginConstraint(standing_margin)
+        csets.append(self.standing_margin)
         from vbdrake.locomotion.herdt import FootYawTerm, YawAngleTerm, YawJerkTerm, YawRateTerm
 
         # The yaw QP tracks Theta^0 (eq. 4.17) with light yaw-rate damping.
@@ -127,13 +138,15 @@ class VisualServoGenerator(WalkingPatternGenerator):
                      YawJerkTerm(params.yaw_jerk_weight), FootYawTerm(params.foot_yaw_weight)]
         super().__init__(params, position_terms=terms, constraint_sets=csets,
                          yaw_terms=yaw_terms, **kw)
-        if zmp_tightening > 0.0:  # the base class built a plain HerdtMpc
+        if zmp_tightening > 0.0 or standing_margin > 0.0:  # the base built a plain HerdtMpc
             self.mpc = TightenedHerdtMpc(self.params, terms, csets, yaw_terms)
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(-1)
         self.beta, self.damping, self.ramp = visual_weight, damping_weight, ramp
         self.converged_error = converged_error
         self.standing_damping = standing_damping
+        self.visual_term.stop_gain = stop_gain
+        self.restart_error = 2.0 * converged_error if restart_error is None else restart_error
         self._features_port = self.DeclareVectorInputPort("features", 13)
         self.marker_size = marker_size
         # Re-estimate Theta^0 at every sighting (PnP is sharper up close; its fixed point is
@@ -182,24 +195,37 @@ class VisualServoGenerator(WalkingPatternGenerator):
         err = float(np.linalg.norm(s.reshape(-1) - self.s_star))
         if visible and err < self.converged_error:
             state.user["converged_at"] = state.user.get("converged_at", t)
-        elif visible and "converged_at" in state.user and state.schedule.is_standing(t):
-            # Stopped, at rest, and the error is above the threshold again (the stop steps
-            # went too far, or a push): servo again.
+        elif visible and settled and err >= self.restart_error:
+            # Stopped, at rest, and the error well above the threshold again (a push, the
+            # target moved): servo again. Not for an error just above the threshold, which
+            # the lean within the stance (below) is there to take up.
             c = self._com_state_port.Eval(context)
             if math.hypot(c[3], c[4]) < 0.01:
                 del state.user["converged_at"]
                 state.user["resumed"] = state.user.get("resumed", 0) + 1
         converged = "converged_at" in state.user
         walk = visible and not converged
-        # Servoing, the stopping steps once converged and the final double support: the
-        # visual term (ramped in at the start), which places the last footsteps and the CoM
-        # over them where the features are. Standing, the velocity term damps it as well (the
-        # visual term alone, with the image a period old and nothing damping, keeps the CoM
-        # swaying by +-2 cm in the double support). Lost: the velocity term stops the robot.
+        # Servoing: the visual term (ramped in at the start) and the light damping.
+        # Converged, the stop's steps: only the error of the final stance, the camera over
+        # the middle of the last two footsteps, where the CoM comes to rest, weighted as a
+        # terminal cost (VisualFeatureTerm.stopping, stop_gain): the last footsteps are
+        # placed where the robot, standing, sees the desired features; the CoM is not damped
+        # during those steps (the damping's price, a wider last step, left the robot 4 cm
+        # short) but brought to rest after the last landing (FinalStanceRestTerm). Standing
+        # after the stop: the visual term leans the CoM within the stance to
+        # take up what the footsteps left, the velocity term damps it, and the ZMP is held
+        # standing_margin further inside the support polygon from the second sample on
+        # (StandingMarginConstraint): without that margin the visual term pulled the CoM to
+        # the edge of the polygon, towards a goal outside it, until it tipped
+        # (vs-rotation --set duration=40 fell at 35 s). Lost: the velocity term stops the
+        # robot.
         standing = converged and state.schedule.is_standing(t)
+        self.visual_term.stopping = self.rest_term.stopping = converged and not standing
+        self.standing_margin.active = standing
         self.visual_term.weight = self.beta * min(1.0, t / self.ramp) if visible else 0.0
         self.velocity_term.weight = (self.params.velocity_weight if not visible else
-                                     self.standing_damping if standing else self.damping)
+                                     self.standing_damping if standing else
+                                     0.0 if converged else self.damping)
         hint = (ibvs_planar_velocity(s, Z, self.s_star.reshape(4, 2), self.cam, 1.0)[1]
                 if visible else 0.0)
         return {"walk": walk, "lateral_hint": hint}
