@@ -22,7 +22,8 @@ def vs_coupled(tmp_path_factory):
 
 def test_vs_coupled_reaches_the_pose_of_the_desired_features(vs_coupled):
     m = json.loads((vs_coupled / "metrics.json").read_text())
-    assert m["converged"]
+    assert m["converged"] and not m["fell"]
+    assert m["qp_failures"] == 0  # every MPC tick solved (the soft lateral velocity limit)
     assert m["final_position_error_m"] <= 0.05
     assert m["final_yaw_error_rad"] <= 0.05
     assert m["zmp_margin_min_m"] > 0.0
@@ -88,12 +89,12 @@ def test_lost_features_stop_the_robot_and_it_resumes(tmp_path):
     assert np.max(speed[after]) > 0.1  # walking again
     assert not m["features_always_visible"]
     assert m["converged"] and m["final_position_error_m"] <= 0.05
-    assert m["zmp_margin_min_m"] > 0.0
+    assert m["zmp_margin_min_m"] > 0.0 and m["qp_failures"] == 0
 
 
 def test_vs_push_is_recovered(tmp_path):
     m = run_scenario(load_scenario("vs-push"), tmp_path, progress=False, plots=False)
-    assert not m["fell"] and m["converged"]
+    assert not m["fell"] and m["converged"] and m["qp_failures"] == 0
     assert m["zmp_margin_min_m"] > 0.0
     assert m["final_position_error_m"] <= 0.08
 

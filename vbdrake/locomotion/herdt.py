@@ -366,14 +366,28 @@ class FootstepReachabilityConstraint:
 
 class ComVelocityLimit:
     """|CoM velocity| bounded in the trunk frame at samples from ``first`` on (the thesis's
-    maximal velocities, ch. 4.5: a servo term alone does not bound the walking speed)."""
+    maximal velocities, ch. 4.5: a servo term alone does not bound the walking speed).
+
+    ``soft``: a limit of the task, below the ZMP and reachability constraints of balance:
+    :class:`TightenedHerdtMpc` solves a tick that is infeasible with it once more without it
+    (``relaxed``). An instantaneous velocity bound cannot always be kept: in single support
+    the ZMP, confined to the stance sole, has almost no authority over the CoM velocity at
+    the coming exchange of support, so a plan that rides the bound there is infeasible at
+    the next tick once the measured state is a few mm/s off it (vs-coupled, 5.9 s: the
+    plan's 0.369 m/s at the landing against 0.35, the state 3 mm/s off; the position QP
+    failed and the tick kept the last plan)."""
 
     name = "com_velocity_limit"
 
-    def __init__(self, vx_max: float = 0.3, vy_max: float = 0.35, first: int = 2):
+    def __init__(self, vx_max: float = 0.3, vy_max: float = 0.35, first: int = 2,
+                 soft: bool = False):
         self.vx_max, self.vy_max, self.first = vx_max, vy_max, first
+        self.soft = soft
+        self.relaxed = False
 
     def matrices(self, pb: HorizonProblem):
+        if self.relaxed:
+            return np.zeros((0, pb.n)), np.zeros(0), np.zeros(0)
         Mx, rx, My, ry = pb.com_velocity_map()
         c, s = np.cos(pb.trunk_yaw), np.sin(pb.trunk_yaw)
         rows = slice(self.first, pb.N)
@@ -732,15 +746,18 @@ class TightenedHerdtMpc(HerdtMpc):
     polygons, and only if that position QP is infeasible once more with the plain
     margin-shrunk soles (the bounds every other generator uses). The tightening is the room a
     plan leaves for the next tick's state to be off it; when the state is already
-    beyond what it allows (a push), the plan may use the whole sole. ``relaxed_ticks`` counts
-    the ticks solved without it; a tick infeasible both ways is a QP failure as before.
+    beyond what it allows (a push), the plan may use the whole sole. Constraint sets marked
+    ``soft`` (a :class:`ComVelocityLimit` of the task) are dropped in that second solve too.
+    ``relaxed_ticks`` counts the ticks solved without them; a tick infeasible both ways is a
+    QP failure as before.
     """
 
     def __init__(self, params: WalkingParameters, position_terms=None, constraint_sets=None,
                  yaw_terms=None, yaw_constraint_sets=None):
         super().__init__(params, position_terms, constraint_sets, yaw_terms, yaw_constraint_sets)
         self.tightened = [c for c in self.position_qp.constraint_sets
-                          if isinstance(c, TightenedZmpSupportConstraint)]
+                          if isinstance(c, TightenedZmpSupportConstraint)
+                          or getattr(c, "soft", False)]
         self.relaxed_ticks: list[float] = []
 
     def solve(self, t_k: float, c_hat_x, c_hat_y, theta_hat, feet: dict,

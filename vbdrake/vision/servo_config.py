@@ -37,7 +37,9 @@ class ServoConfig:
     # velocity (the sway peaks at about 0.25 m/s) by vy_max, the decoupled reference is
     # clipped to the mean vy_mean_max.
     vx_max: float = 0.3  # m/s, forward mean (trunk frame)
-    vy_max: float = 0.35  # m/s, lateral, instantaneous (coupled); .inf: no such bound
+    # m/s, lateral, instantaneous (coupled); .inf: no such bound. Soft: a tick infeasible with
+    # it (and the ZMP) is solved once more without it (ComVelocityLimit, TightenedHerdtMpc).
+    vy_max: float = 0.35
     vy_mean_max: float = 0.15  # m/s, lateral mean (the decoupled reference)
     wz_max: float = 0.3  # rad/s, the decoupled reference's yaw rate
     # ZMP constraint tightening (m, TightenedZmpSupportConstraint): from the second sample on

@@ -398,7 +398,9 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     relaxed = getattr(built.generator.mpc, "relaxed_ticks", [])
     return {
         **conv,
-        "zmp_tightening_dropped_ticks": len(relaxed),  # solved with the plain soles
+        # Ticks solved once more with the plain soles and without the soft velocity limit
+        # (TightenedHerdtMpc), infeasible with them.
+        "zmp_tightening_dropped_ticks": len(relaxed),
         "stop_requested_at_s": stop_t,
         "servo_resumed": int(resumed),
         "final_feature_error": float(err[-1]) if visible[-1] else math.nan,

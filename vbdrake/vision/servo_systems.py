@@ -126,7 +126,7 @@ class VisualServoGenerator(WalkingPatternGenerator):
         csets = [zmp, FootstepReachabilityConstraint(),
                  MeanVelocityLimit(vx_max, math.inf, step, 2 * step)]
         if math.isfinite(vy_max):
-            csets.append(ComVelocityLimit(math.inf, vy_max))
+            csets.append(ComVelocityLimit(math.inf, vy_max, soft=True))
         if image_constraints:
             csets.append(ImageVisibilityConstraint(cam))
         self.standing_margin = StandingMarginConstraint(standing_margin)
