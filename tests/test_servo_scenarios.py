@@ -100,12 +100,13 @@ def test_vs_push_is_recovered(tmp_path):
 
 
 def test_after_convergence_the_robot_stands_in_double_support(tmp_path):
-    """Once converged the robot stops and stays standing: vs-rotation run 10 s past its 30 s
-    (converged at about 30.5 s). From the last landing to the end: both feet down, the ZMP
+    """Once converged the robot stops and stays standing: vs-rotation run for 40 s instead
+    of 30 (it converges at about 20 s). From the last landing to the end: both feet down, the ZMP
     inside the double-support polygon no closer to its edge than the walking margin, the CoM
     at rest well inside it (the standing margin), no fall, the features still converged.
     (With the visual term pulling the CoM to the polygon's edge, towards a goal outside it,
-    this run fell at 35 s.)"""
+    the robot fell 3-5 s after it had stopped: vs-rotation with its former damping 0.04, run
+    for 40 s, at 35 s.)"""
     from vbdrake.locomotion.support import signed_distance_to_polygon, support_polygon
     from vbdrake.parameters import WalkingParameters
     from vbdrake.viz.plots import read_footsteps
@@ -113,6 +114,10 @@ def test_after_convergence_the_robot_stands_in_double_support(tmp_path):
     sc = load_scenario("vs-rotation", ["duration=40.0"])
     m = run_scenario(sc, tmp_path, progress=False, plots=False)
     assert not m["fell"] and m["converged"] and m["final_feature_error"] < 0.02
+    # vs-rotation itself converges within its own duration (thesis Fig. 4.4), to the pose
+    # the desired features were rendered from.
+    assert m["converged_at_s"] <= load_scenario("vs-rotation").duration
+    assert m["final_position_error_m"] <= 0.05 and m["final_yaw_error_rad"] <= 0.05
     t = read_trajectory(tmp_path / "trajectory.csv")
     t_last = float(np.max(read_footsteps(tmp_path / "footsteps.csv")["t_land"]))
     after = t["t"] > t_last

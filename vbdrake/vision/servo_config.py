@@ -17,8 +17,9 @@ class ServoConfig:
     # (vs-compare) none is needed; towards a goal to the side (vs-coupled) the visual term alone
     # pulls the CoM sideways at every sample, also during the step that must first sway it the
     # other way, and the QP goes infeasible in the first steps (the robot falls). 0.04: the
-    # least of 0, 0.02, 0.04 with which vs-coupled converges. Its price: the robot
-    # approaches the goal as a first-order lag (vs-compare: 23 steps instead of 14).
+    # least of 0, 0.02, 0.04 with which vs-coupled converges (0.02: falls at 4.8 s). Its price:
+    # the robot approaches the goal as a first-order lag, and near it walks in place a few cm
+    # short (vs-compare: 23 steps instead of 14, so it sets 0; vs-rotation sets 0.02).
     damping_weight: float = 0.04
     standing_damping: float = 0.1  # velocity term with the visual one in the final double support
     # The stop once converged (VisualServoGenerator): the last two footsteps placed by the
