@@ -278,3 +278,59 @@ def test_tightened_zmp_constraint_is_the_support_polygon_shrunk_after_the_first_
     A0, _, hi0 = ZmpSupportConstraint().matrices(pb)
     np.testing.assert_array_equal(A2, A0)
     np.testing.assert_array_equal(hi2, hi0)
+
+
+def test_stop_terms_see_the_final_stance():
+    """Stopping, the visual term's error is that of the camera over the middle of the last two
+    footsteps at the samples after the last landing (and only there, as a terminal cost), and
+    the rest term is the CoM's velocity at those samples."""
+    from vbdrake.locomotion.cart_table import prediction_matrices
+    from vbdrake.locomotion.gait import initial_state
+    from vbdrake.locomotion.herdt import HorizonProblem
+    from vbdrake.vision.servo import (
+        FinalStanceRestTerm,
+        VisualFeatureTerm,
+        final_stance_samples,
+    )
+
+    p = WalkingParameters()
+    N, m = p.horizon, 2
+    pm = prediction_matrices(p.sampling_period, N, p.com_height, p.gravity)
+    st = initial_state(p)
+    st.schedule.update(0.0, False, "right")  # lift-off at 0.8 s
+    st.schedule.update(0.9, True)  # stop: the step in progress (lands 1.5 s) and one more
+    sched = st.schedule.horizon(0.9, m)
+    assert [round(f.t_land, 6) for f in sched.landings] == [1.5, 2.3]
+    cx, cy = np.array([0.05, 0.1, 0.2]), np.array([-0.06, 0.05, 0.3])
+    yaws = np.full(N, 0.02)
+    pb = HorizonProblem(p, pm, 0.9, cx, cy, sched, st.feet, np.zeros(3), yaws,
+                        np.array([0.02, 0.02]), m=m)
+    pb.prepare()
+    q, Mx, rx, My, ry = final_stance_samples(pb)
+    np.testing.assert_array_equal(q, [i for i, t in enumerate(sched.times) if t > 2.3 + 1e-9])
+    R, pc = camera_pose((0.0, 0.0), 0.0, CAM, H)
+    s, Z = project(CORNERS, R, pc)
+    pb.extras = {"features": {"s": s, "Z": Z, "com": np.zeros(2), "yaw": 0.0, "visible": True}}
+    s_star = s.reshape(-1) + 0.01
+    term = VisualFeatureTerm(0.3, CAM, s_star)
+    term.stopping, term.stop_gain = True, 4.0
+    rest = FinalStanceRestTerm(2.0)
+    rest.stopping = True
+    A, B, C = feature_prediction_map(s, Z, np.zeros(2), 0.0, yaws, CAM, p.com_height)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = rng.normal(0.0, 0.3, pb.n)
+        mid = 0.5 * x[pb.fx].sum(), 0.5 * x[pb.fy].sum()
+        assert Mx @ x + rx == pytest.approx(mid[0]) and My @ x + ry == pytest.approx(mid[1])
+        e = A[:, q] * mid[0] + B[:, q] * mid[1] + C[:, q] - s_star[:, None]
+        want = 0.5 * 0.3 * 4.0 * N / len(q) * float(np.sum(e ** 2))
+        Q, b, c = term.matrices(pb)
+        assert 0.5 * x @ Q @ x + b @ x + c == pytest.approx(want, rel=1e-9)
+        vx = pm.Uv @ x[pb.jx] + pm.Sv @ cx
+        vy = pm.Uv @ x[pb.jy] + pm.Sv @ cy
+        Q, b, c = rest.matrices(pb)
+        assert 0.5 * x @ Q @ x + b @ x + c == pytest.approx(
+            0.5 * 2.0 * float(np.sum(vx[q] ** 2 + vy[q] ** 2)), rel=1e-9)
+    rest.stopping = term.stopping = False  # not stopping: the whole horizon, no rest term
+    Q, b, c = rest.matrices(pb)
+    assert not np.any(Q) and c == 0.0
