@@ -470,7 +470,9 @@ class TightenedZmpSupportConstraint:
     when the ZMP crosses the foot), 6 mm/s of CoM velocity per sample. Without the tightening
     an objective that drives the ZMP to the edge of the soles at every sample (the visual term
     of the coupled servo) leaves plans that the next tick cannot follow: infeasible by
-    0.5-8 mm at the first sample (vs-coupled at 5.9 s: 0.6 mm; vs-coupled-beta from 0.7 s).
+    0.5-8 mm at the first sample (vs-coupled-beta from 0.7 s). (vs-coupled's failure at 5.9 s
+    was the ZMP bounds together with the lateral velocity bound, feasible without either:
+    :class:`ComVelocityLimit`, soft since.)
     """
 
     name = "zmp_support"
