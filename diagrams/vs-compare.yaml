@@ -9,6 +9,11 @@
 # the side, needs it in its first steps: with 0.02 or 0 it falls at 4.8 s or 3 s (the visual
 # term pulls the CoM sideways while the first step must sway it the other way, and the QPs
 # there become infeasible); straight ahead that conflict does not arise.
+#
+# The decoupled scheme's generator is eq. 3.14 as the thesis has it. With the footstep velocity
+# term too (servo.decoupled_footstep_velocity_weight=10, decoupled_velocity_weight=0.1, as in
+# vs-decoupled) it takes 28 / 28 / 20 steps with lambda 0.75 / 1.0 / 1.5: the coupled scheme
+# still converges in fewer.
 description: "coupled vs decoupled visual servoing, 3 m straight ahead, run side by side"
 kind: servo
 duration: 30.0

@@ -12,6 +12,7 @@ from vbdrake.locomotion.cart_table import lipm_step
 from vbdrake.locomotion.gait import evaluate, initial_state, mpc_tick
 from vbdrake.locomotion.herdt import (
     FootstepRegularizationTerm,
+    FootstepVelocityTerm,
     HerdtMpc,
     JerkTerm,
     ZmpCentringTerm,
@@ -130,6 +131,91 @@ def test_walking_keeps_zmp_in_support_and_tracks_velocity():
     v = (x[i1] - x[i0]) / (t[i1] - t[i0])
     assert abs(v[0] - 0.2) <= 0.05 * 0.2
     assert abs(v[1]) <= 0.01
+
+
+def _lateral_velocity(params, reference, duration=12.0):
+    """The mean CoM velocity over whole gait cycles (4.8-11.2 s) of the closed loop."""
+    rows, st = walk(params, np.asarray(reference, float), duration)
+    t = np.array([r[0] for r in rows])
+    x = np.array([r[4] for r in rows])
+    i0, i1 = np.searchsorted(t, [4.8, 4.8 + 6.4])
+    return (x[i1] - x[i0]) / (t[i1] - t[i0]), rows, st
+
+
+def test_eq_3_14_alone_cannot_walk_sideways_and_the_footstep_velocity_term_can():
+    """Eq. 3.14's instantaneous velocity term penalizes the sway, which walking sideways is
+    along the reference: stepping almost in place is its optimum. Tracking the velocity the
+    footsteps carry over a stride (FootstepVelocityTerm) walks at the reference, up to the
+    reach: feet 0.2-0.4 m apart let the stance move at most 0.2 m per 1.6 s stride."""
+    import dataclasses as dc
+
+    p = WalkingParameters()
+    v, _, _ = _lateral_velocity(p, [0.0, 0.1, 0.0])
+    assert abs(v[1]) < 0.03  # measured 0.012 m/s of 0.1
+    pf = dc.replace(p, footstep_velocity_weight=10.0, velocity_weight=0.1)
+    v, rows, st = _lateral_velocity(pf, [0.0, 0.1, 0.0])
+    assert abs(v[1] - 0.1) <= 0.15 * 0.1 and abs(v[0]) < 0.005
+    assert zmp_margins(rows, p.foot).min() > 0.0 and st.qp_failures == 0
+    check_footsteps(st.placed, pf)
+    v, _, _ = _lateral_velocity(pf, [0.0, 0.2, 0.0])  # beyond the reach
+    assert v[1] <= 0.2 / 1.6 + 1e-3
+    v, _, _ = _lateral_velocity(pf, [0.2, 0.0, 0.0])  # forward, as with eq. 3.14 alone
+    assert abs(v[0] - 0.2) <= 0.03 * 0.2 and abs(v[1]) < 0.005
+
+
+def test_footstep_velocity_term_is_zero_on_footsteps_at_the_reference_and_exact():
+    """The cost vanishes when each footstep is its foot's previous place plus a stride's
+    worth of the reference (turned by the footstep's yaw); Q, b, c are the exact quadratic."""
+    p = WalkingParameters()
+    mpc = HerdtMpc(p)
+    st = initial_state(p)
+    ref = np.array([0.15, 0.05, 0.0])
+    captured = []
+    term = FootstepVelocityTerm(2.0)
+    inner = mpc.position_qp.update
+
+    def update(pb):
+        captured.append(pb)
+        return inner(pb)
+
+    mpc.position_qp.update = update
+    for k in range(25):
+        mpc_tick(st, mpc, k * p.sampling_period, ref)
+    stride = 2.0 * (p.single_support + p.double_support)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for pb in captured:
+        if not pb.schedule.landings:
+            continue
+        Q, b, c = term.matrices(pb)
+        x = np.zeros(pb.n)
+        last = {}
+        for j, landing in enumerate(pb.schedule.landings):
+            yaw = pb.landing_yaws[j]
+            v = rot2(yaw) @ ref[:2]
+            prev = last.get(landing.side)
+            base = (np.array(pb.feet[landing.side][:2]) if prev is None
+                    else np.array([x[pb.fx.start + prev], x[pb.fy.start + prev]]))
+            x[pb.fx.start + j], x[pb.fy.start + j] = base + stride * v
+            last[landing.side] = j
+        cost = 0.5 * x @ Q @ x + b @ x + c
+        assert abs(cost) < 1e-12
+        y = x + rng.normal(0, 0.05, pb.n)  # exact quadratic: cost(y) from the residuals
+        res = []
+        last = {}
+        for j, landing in enumerate(pb.schedule.landings):
+            prev = last.get(landing.side)
+            base = (np.array(pb.feet[landing.side][:2]) if prev is None
+                    else np.array([y[pb.fx.start + prev], y[pb.fy.start + prev]]))
+            f = np.array([y[pb.fx.start + j], y[pb.fy.start + j]])
+            res.append((f - base) / stride - rot2(pb.landing_yaws[j]) @ ref[:2])
+            last[landing.side] = j
+        expected = 0.5 * 2.0 * float(np.sum(np.square(res)))
+        assert 0.5 * y @ Q @ y + b @ y + c == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        checked += 1
+    assert checked > 10
+    Q, b, c = FootstepVelocityTerm(0.0).matrices(captured[-1])
+    assert not Q.any() and not b.any() and c == 0.0
 
 
 def reachable(prev_pose, step_pose, prev_side, params) -> float:

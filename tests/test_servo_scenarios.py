@@ -92,6 +92,15 @@ def test_lost_features_stop_the_robot_and_it_resumes(tmp_path):
     assert m["zmp_margin_min_m"] > 0.0 and m["qp_failures"] == 0
 
 
+def test_vs_decoupled_walks_sideways_to_the_goal(tmp_path):
+    """The decoupled scheme on the vs-coupled set-up (the goal 1 m to the side), its
+    generator tracking the velocity its footsteps carry: it converges to the pose."""
+    m = run_scenario(load_scenario("vs-decoupled"), tmp_path, progress=False, plots=False)
+    assert m["converged"] and not m["fell"] and m["qp_failures"] == 0
+    assert m["final_position_error_m"] <= 0.05 and m["final_yaw_error_rad"] <= 0.05
+    assert m["zmp_margin_min_m"] > 0.0 and m["features_always_visible"]
+
+
 def test_vs_push_is_recovered(tmp_path):
     m = run_scenario(load_scenario("vs-push"), tmp_path, progress=False, plots=False)
     assert not m["fell"] and m["converged"] and m["qp_failures"] == 0

@@ -58,6 +58,9 @@ class WalkingParameters:
     jerk_weight: float = 1e-5
     velocity_weight: float = 1.0
     zmp_weight: float = 1e-6
+    # The velocity the footsteps carry over a stride (FootstepVelocityTerm; 0: off, as in
+    # eq. 3.14). Walking sideways needs it: the instantaneous term penalizes the sway.
+    footstep_velocity_weight: float = 0.0
 
     # Orientation QP (Herdt 2010b, eq. 4.17).
     yaw_rate_weight: float = 1.0
@@ -126,6 +129,9 @@ class WalkingParameters:
         for name, value in checks.items():
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f"walking.{name} must be a positive number, got {value!r}")
+        if not (math.isfinite(self.footstep_velocity_weight) and self.footstep_velocity_weight >= 0):
+            raise ValueError(f"walking.footstep_velocity_weight must be a number >= 0, got "
+                             f"{self.footstep_velocity_weight!r}")
         if self.horizon < 2:
             raise ValueError(f"walking.horizon must be at least 2, got {self.horizon!r}")
         for name in ("single_support", "double_support", "initial_double_support"):

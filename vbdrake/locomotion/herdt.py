@@ -209,6 +209,55 @@ class VelocityTrackingTerm:
         return self._Q, b, 0.5 * w * float(rx @ rx + ry @ ry)
 
 
+class FootstepVelocityTerm:
+    """(w/2) sum_j ||(F_j - F_j^prev) / (2 T_step) - v_ref||^2: the velocity the footsteps
+    carry, each footstep's displacement from the same foot's previous placement over one
+    stride (two steps), against the reference turned into the world by the footstep's yaw.
+
+    Opt-in (``WalkingParameters.footstep_velocity_weight``, 0 by default). Why: eq. 3.14's
+    instantaneous velocity term also penalizes the sway, and walking sideways the sway is
+    along the reference and grows with the stance width, so stepping almost in place costs
+    less than walking: with the default weights a 0.1 m/s lateral reference gives 0.012 m/s
+    (walk-forward ``--set reference_velocity=[0,0.1,0]``). The footsteps carry the gait's
+    mean velocity without its sway. F_j^prev is the footstep two landings before, or that
+    foot's current place for the first landing of each foot in the horizon.
+    """
+
+    name = "footstep_velocity"
+
+    def __init__(self, weight: float):
+        self.weight = weight
+
+    def matrices(self, pb: HorizonProblem):
+        n, w = pb.n, self.weight
+        Q = np.zeros((n, n))
+        b = np.zeros(n)
+        c = 0.0
+        if w == 0.0:
+            return Q, b, c
+        p = pb.params
+        inv = 1.0 / (2.0 * (p.single_support + p.double_support))
+        vx, vy = pb.reference_velocity[0], pb.reference_velocity[1]
+        last: dict = {}  # side -> index of its latest landing in the horizon
+        for j, landing in enumerate(pb.schedule.landings):
+            yaw = pb.landing_yaws[j]
+            ref = (math.cos(yaw) * vx - math.sin(yaw) * vy, math.sin(yaw) * vx + math.cos(yaw) * vy)
+            prev = last.get(landing.side)
+            for axis, sl in enumerate((pb.fx, pb.fy)):
+                a = np.zeros(n)
+                a[sl.start + j] = inv
+                r = -ref[axis]
+                if prev is None:
+                    r -= inv * float(pb.feet[landing.side][axis])
+                else:
+                    a[sl.start + prev] -= inv
+                Q += w * np.outer(a, a)
+                b += w * r * a
+                c += 0.5 * w * r * r
+            last[landing.side] = j
+        return Q, b, c
+
+
 class ZmpCentringTerm:
     """(gamma/2)||Z(k+1) - V_c F_hat - V F||^2 per axis (eq. 3.14 third line, eq. 3.15)."""
 
@@ -673,8 +722,11 @@ class MpcSolution:
 
 
 def default_position_terms(p: WalkingParameters):
-    return [JerkTerm(p.jerk_weight), VelocityTrackingTerm(p.velocity_weight),
-            ZmpCentringTerm(p.zmp_weight), FootstepRegularizationTerm()]
+    terms = [JerkTerm(p.jerk_weight), VelocityTrackingTerm(p.velocity_weight),
+             ZmpCentringTerm(p.zmp_weight), FootstepRegularizationTerm()]
+    if p.footstep_velocity_weight > 0.0:
+        terms.append(FootstepVelocityTerm(p.footstep_velocity_weight))
+    return terms
 
 
 def default_yaw_terms(p: WalkingParameters):

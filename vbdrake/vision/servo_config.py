@@ -56,5 +56,11 @@ class ServoConfig:
     # threshold to the end) of 0.5, 0.75, 1.0, 1.5 on vs-compare (21 steps; 0.5 and 0.75 had not
     # converged after 30 s, 1.5 took 29 steps)
     decoupled_gain: float = 1.0
+    # The decoupled scheme's velocity-controlled pattern generator: the weight of the velocity
+    # its footsteps carry (FootstepVelocityTerm; 0: eq. 3.14 alone) and of the instantaneous
+    # velocity term (None: walking.velocity_weight). Eq. 3.14's instantaneous term cannot
+    # track a lateral reference (0.012 m/s of 0.1): it penalizes the sway along it.
+    decoupled_footstep_velocity_weight: float = 0.0
+    decoupled_velocity_weight: float | None = None
     decoupled_interaction: str = "desired"  # L_e^ of eq. 4.5: desired | current | mean
     occlusions: list[list[float]] = dc.field(default_factory=list)  # [[t0, t1], ...] target hidden

@@ -72,6 +72,16 @@ def desired_features(scenario, cam: CameraParameters, with_depths: bool = False)
     return (s, Z) if with_depths else s
 
 
+def decoupled_walking(params, cfg):
+    """The decoupled scheme's walking parameters: ``params`` with the servo's
+    ``decoupled_footstep_velocity_weight`` and ``decoupled_velocity_weight``."""
+    import dataclasses as dc
+
+    vw = params.velocity_weight if cfg.decoupled_velocity_weight is None else cfg.decoupled_velocity_weight
+    return dc.replace(params, footstep_velocity_weight=cfg.decoupled_footstep_velocity_weight,
+                      velocity_weight=vw)
+
+
 def build(scenario, meshcat=None) -> BuiltDiagram:
     if scenario.servo.robot == "humanoid":
         return build_humanoid(scenario, meshcat)
@@ -88,7 +98,8 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     from vbdrake.locomotion.systems import WalkingPatternGenerator
     from vbdrake.vision.servo_systems import DecoupledVisualServo
 
-    gen = (WalkingPatternGenerator(params, initial_com_xy=scenario.initial_com,
+    gen = (WalkingPatternGenerator(decoupled_walking(params, cfg),
+                                   initial_com_xy=scenario.initial_com,
                                    initial_yaw=scenario.initial_yaw) if decoupled
            else _coupled_generator(scenario, cam, s_star, poster))
 
