@@ -228,6 +228,13 @@ class FootstepVelocityTerm:
     def __init__(self, weight: float):
         self.weight = weight
 
+    def world_reference(self, pb: HorizonProblem, j: int) -> tuple[float, float]:
+        """The reference of footstep j in the world: the robot-frame reference turned by the
+        footstep's yaw."""
+        vx, vy = pb.reference_velocity[0], pb.reference_velocity[1]
+        yaw = pb.landing_yaws[j]
+        return (math.cos(yaw) * vx - math.sin(yaw) * vy, math.sin(yaw) * vx + math.cos(yaw) * vy)
+
     def matrices(self, pb: HorizonProblem):
         n, w = pb.n, self.weight
         Q = np.zeros((n, n))
@@ -237,11 +244,9 @@ class FootstepVelocityTerm:
             return Q, b, c
         p = pb.params
         inv = 1.0 / (2.0 * (p.single_support + p.double_support))
-        vx, vy = pb.reference_velocity[0], pb.reference_velocity[1]
         last: dict = {}  # side -> index of its latest landing in the horizon
         for j, landing in enumerate(pb.schedule.landings):
-            yaw = pb.landing_yaws[j]
-            ref = (math.cos(yaw) * vx - math.sin(yaw) * vy, math.sin(yaw) * vx + math.cos(yaw) * vy)
+            ref = self.world_reference(pb, j)
             prev = last.get(landing.side)
             for axis, sl in enumerate((pb.fx, pb.fy)):
                 a = np.zeros(n)

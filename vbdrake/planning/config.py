@@ -57,6 +57,8 @@ class PlannerConfig:
     rotation_depth: float = 0.08  # m past the locus at which the in-place rotation starts
     subgoal_tolerance: float = 0.25  # m: switch to the next sub-goal q^s within this radius
     field_weight: float = 1.0  # weight of the vector-field term (eq. 5.1), replaces beta
+    # weight of the velocity the footsteps carry (FieldFootstepVelocityTerm; 0: eq. 5.1 alone)
+    footstep_velocity_weight: float = 0.0
     heading_weight: float = 1.0  # weight of the yaw QP's heading term (§5.2.3)
     heading_lead: float = 1.0  # s: the heading targets look this far ahead along the field
     yaw_rate_weight: float = 0.3  # the yaw QP's damping (yaw rate towards zero)
@@ -102,7 +104,7 @@ class PlannerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"planner.{name} must be a positive number, got {v!r}")
-        nonneg = ("mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
+        nonneg = ("footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
                   "noise_yaw_std_deg", "obstacle_margin", "shadow_margin")
         for name in nonneg:
             v = getattr(self, name)

@@ -29,7 +29,12 @@ from vbdrake.parameters import WalkingParameters
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.field import FieldGrid
 from vbdrake.planning.synthesis import synthesis_at, wrap_angle
-from vbdrake.planning.terms import VectorFieldTerm, VisibilityConstraint, unwrap_near
+from vbdrake.planning.terms import (
+    FieldFootstepVelocityTerm,
+    VectorFieldTerm,
+    VisibilityConstraint,
+    unwrap_near,
+)
 
 # Layout of the ``vector_field`` port.
 VF_THETA0, VF_DX, VF_DY, VF_SIGN, VF_REGION, VF_LATERAL, VF_SPEED = range(7)
@@ -325,8 +330,11 @@ def turning_rate(vf) -> float:
 
 def planner_position_terms(p: WalkingParameters, config: PlannerConfig):
     """Eq. 3.14 with the velocity term replaced by the vector-field term (eq. 5.1)."""
-    return [JerkTerm(p.jerk_weight), VectorFieldTerm(config.field_weight),
-            ZmpCentringTerm(p.zmp_weight), FootstepRegularizationTerm()]
+    terms = [JerkTerm(p.jerk_weight), VectorFieldTerm(config.field_weight),
+             ZmpCentringTerm(p.zmp_weight), FootstepRegularizationTerm()]
+    if config.footstep_velocity_weight > 0.0:
+        terms.append(FieldFootstepVelocityTerm(config.footstep_velocity_weight))
+    return terms
 
 
 def planner_yaw_terms(p: WalkingParameters, config: PlannerConfig):

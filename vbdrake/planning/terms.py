@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import HorizonProblem, YawProblem
+from vbdrake.locomotion.herdt import FootstepVelocityTerm, HorizonProblem, YawProblem
 
 
 def rot(theta: float) -> np.ndarray:
@@ -96,6 +96,23 @@ class VectorFieldTerm:
         M, r = self.affine_error(pb)
         w = self.weight
         return w * (M.T @ M), w * (M.T @ r), 0.5 * w * float(r @ r)
+
+
+class FieldFootstepVelocityTerm(FootstepVelocityTerm):
+    """:class:`~vbdrake.locomotion.herdt.FootstepVelocityTerm` with the field's reference at
+    the current CoM, v R(theta0) (s, e), for every footstep: the velocity the footsteps carry
+    over a stride. Eq. 5.1's instantaneous term, like eq. 3.14's, penalizes the sway, which is
+    along a lateral reference, so the holonomic correction's sideways motion (§5.3) barely
+    happens without it (planner-holonomic: 0.013 m/s of a 0.06 m/s command, median)."""
+
+    name = "field_footstep_velocity"
+
+    def world_reference(self, pb: HorizonProblem, j: int) -> tuple[float, float]:
+        vf = pb.extras.get("vector_field")
+        if vf is None or float(vf["speed"]) == 0.0:
+            return 0.0, 0.0
+        v = float(vf["speed"]) * (rot(float(vf["theta0"])) @ np.asarray(vf["unit"], float))
+        return float(v[0]), float(v[1])
 
 
 def unwrap_near(angles, reference: float) -> np.ndarray:
