@@ -441,4 +441,13 @@ def run(scenario, out_dir, **kw) -> dict | None:
                          name=f"{scenario.name}-{scheme}")
         merged[scheme] = run_scenario(sub, out / scheme, **kw)
     (out / "metrics.json").write_text(json.dumps(merged, indent=2))
+    if kw.get("plots", True):
+        from vbdrake.viz.plots import plot_servo_comparison
+
+        c, d = merged["coupled"], merged["decoupled"]
+        plot_servo_comparison(
+            {"coupled": out / "coupled", "decoupled": out / "decoupled"}, out / "compare.png",
+            threshold=scenario.servo.converged_error,
+            title=f"{scenario.name}: coupled ({c['steps_to_converge']} steps) against "
+                  f"decoupled ({d['steps_to_converge']} steps)")
     return merged

@@ -365,3 +365,40 @@ def plot_features(features_csv, path_png, cam=None, title: str = "Visual feature
     ax2.legend(fontsize=7, ncol=2)
     fig.suptitle(title)
     return _save(fig, path_png)
+
+
+def feature_error_norm(data: Mapping) -> np.ndarray:
+    """|s - s*| (normalized coordinates) per row of a ``features.csv`` table."""
+    errs = [data[f"{a}{i}"] - data[f"{a}d{i}"] for i in range(4) for a in ("u", "v")]
+    return np.linalg.norm(np.vstack(errs), axis=0)
+
+
+def plot_servo_comparison(runs: Mapping, path_png, threshold: float | None = None,
+                          title: str = "Coupled against decoupled") -> Path:
+    """Like the thesis's Fig. 4.9: the CoM velocity profiles in x and y of each scheme (solid
+    the first, dashed the others) and their feature-error norms over time. ``runs``: label ->
+    folder holding that run's ``trajectory.csv`` and ``features.csv``."""
+    fig = Figure(figsize=(11, 4.5))
+    ax1, ax2 = fig.subplots(1, 2)
+    styles = ["-", "--", ":", "-."]
+    for k, (label, folder) in enumerate(runs.items()):
+        folder = Path(folder)
+        traj = read_trajectory(folder / "trajectory.csv")
+        feat = _read_csv(folder / "features.csv")
+        ls = styles[k % len(styles)]
+        ax1.plot(traj["t"], traj["comd_x"], color="tab:blue", ls=ls, lw=1.2, label=f"{label} vx")
+        ax1.plot(traj["t"], traj["comd_y"], color="tab:red", ls=ls, lw=1.2, label=f"{label} vy")
+        vis = feat["visible"] > 0.5
+        ax2.plot(feat["t"][vis], feature_error_norm(feat)[vis], color="k", ls=ls, lw=1.5,
+                 label=label)
+    if threshold is not None:
+        ax2.axhline(threshold, color="tab:green", lw=1, label=f"threshold {threshold:g}")
+    ax1.set_xlabel("t [s]"); ax1.set_ylabel("CoM velocity [m/s]"); ax1.grid(alpha=0.3)
+    ax1.set_title("velocity profiles (x blue, y red)")
+    ax1.legend(fontsize=8, ncol=2)
+    ax2.set_yscale("log")
+    ax2.set_xlabel("t [s]"); ax2.set_ylabel("|s - s*| (normalized)"); ax2.grid(alpha=0.3)
+    ax2.set_title("feature error")
+    ax2.legend(fontsize=8)
+    fig.suptitle(title)
+    return _save(fig, path_png)
