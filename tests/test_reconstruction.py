@@ -111,14 +111,14 @@ def test_drake_depth_is_the_analytic_scene():
     from pydrake.systems.primitives import ConstantVectorSource
 
     from vbdrake.vision.reconstruction_experiment import intrinsics_of
-    from vbdrake.vision.reconstruction_systems import HeadCameraPose, add_stereo_cameras, image_array
+    from vbdrake.vision.reconstruction_systems import add_stereo_cameras, image_array, stereo_head
 
     cfg = load_scenario("reconstruct-stairs").reconstruction
     b = DiagramBuilder()
     sg = b.AddSystem(SceneGraph())
     sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
     scenes.add_scene(sg, cfg)
-    head = b.AddSystem(HeadCameraPose(sg, cfg, 0.814))
+    head = b.AddSystem(stereo_head(sg, cfg, 0.814))
     b.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
     com = b.AddSystem(ConstantVectorSource([0.6, 0.05, 0.814, 0, 0, 0, 0, 0, 0]))
     yaw = b.AddSystem(ConstantVectorSource([0.1, 0, 0]))

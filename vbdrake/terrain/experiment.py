@@ -86,27 +86,11 @@ def true_height(boxes, x, y) -> np.ndarray:
 def add_head_cameras(builder, plant, scene_graph, intr: st.Intrinsics):
     """Two RgbdSensors on the humanoid's head at its camera frames (rectified by
     construction: same orientation, the baseline along the image x axis)."""
-    from pydrake.geometry import (
-        ClippingRange,
-        ColorRenderCamera,
-        DepthRange,
-        DepthRenderCamera,
-        RenderCameraCore,
-    )
-    from pydrake.math import RigidTransform
-    from pydrake.systems.sensors import RgbdSensor
+    from vbdrake.vision.head import add_body_cameras
 
-    core = RenderCameraCore("vtk", intr.camera_info(), ClippingRange(0.05, 30.0), RigidTransform())
-    color, depth = ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(0.06, 29.0))
-    head = plant.GetBodyByName(hm.HEAD)
-    parent = plant.GetBodyFrameIdOrThrow(head.index())
-    sensors = []
-    for side, name in (("left", hm.LEFT_CAMERA), ("right", hm.RIGHT_CAMERA)):
-        X_HC = plant.GetFrameByName(name).GetFixedPoseInBodyFrame()
-        s = builder.AddNamedSystem(f"{side}_camera", RgbdSensor(parent, X_HC, color, depth))
-        builder.Connect(scene_graph.get_query_output_port(), s.query_object_input_port())
-        sensors.append(s)
-    return sensors
+    sensors = add_body_cameras(builder, plant, scene_graph, intr.camera_info(),
+                               {"left_camera": hm.LEFT_CAMERA, "right_camera": hm.RIGHT_CAMERA})
+    return [sensors["left_camera"], sensors["right_camera"]]
 
 
 def build(scenario, meshcat=None) -> BuiltDiagram:

@@ -2,7 +2,7 @@
 reconstructs the ground ahead while the robot walks (thesis ch. 6.2, Figs. 6.2-6.4).
 
 Diagram: the reduced walking diagram (:func:`vbdrake.scenarios.build_reduced_diagram`) plus a
-SceneGraph with the textured scene (:mod:`vbdrake.vision.scenes`), :class:`HeadCameraPose`
+SceneGraph with the textured scene (:mod:`vbdrake.vision.scenes`), :func:`~vbdrake.vision.reconstruction_systems.stereo_head`
 (the head follows the CoM), two RgbdSensors, :class:`StereoDepth`, :class:`TsdfEstimator`
 and a :class:`FrameRecorder` (ground truth for the metrics).
 
@@ -79,10 +79,10 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
 
     from vbdrake.vision.reconstruction_systems import (
         FrameRecorder,
-        HeadCameraPose,
         StereoDepth,
         TsdfEstimator,
         add_stereo_cameras,
+        stereo_head,
     )
 
     cfg = scenario.reconstruction
@@ -100,7 +100,7 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
         sg = builder.AddNamedSystem("scene_graph", SceneGraph())
         sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
         scenes.add_scene(sg, cfg)
-        head = builder.AddNamedSystem("stereo_head", HeadCameraPose(sg, cfg, scenario.walking.com_height))
+        head = builder.AddNamedSystem("stereo_head", stereo_head(sg, cfg, scenario.walking.com_height))
         builder.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
         builder.Connect(built.plant.GetOutputPort("com_state"), head.GetInputPort("com_state"))
         builder.Connect(built.generator.GetOutputPort("trunk_yaw"), head.GetInputPort("trunk_yaw"))

@@ -12,64 +12,25 @@ import math
 import time
 
 import numpy as np
-from pydrake.common.value import AbstractValue, Value
-from pydrake.geometry import FramePoseVector, GeometryFrame
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from vbdrake.vision import stereo as st
+from vbdrake.vision.head import HeadFrame
 from vbdrake.vision.config import ReconstructionConfig
 
 
-def _rigid(X: np.ndarray) -> RigidTransform:
-    return RigidTransform(RotationMatrix(X[:3, :3]), X[:3, 3])
+def stereo_head(scene_graph, cfg: ReconstructionConfig, com_height: float) -> HeadFrame:
+    """The stereo head on the walking cart-table robot (:class:`~vbdrake.vision.head.HeadFrame`
+    with :func:`vbdrake.vision.stereo.head_mount`): the left and right cameras at
+    :func:`vbdrake.vision.stereo.X_HC`, their true poses on ``X_WC_left`` / ``X_WC_right``."""
+    return HeadFrame(scene_graph, st.head_mount(cfg, com_height),
+                     {side: st.X_HC(cfg, side) for side in ("left", "right")}, name="stereo_head")
 
 
-class HeadCameraPose(LeafSystem):
-    """A SceneGraph geometry source with one frame, the stereo head H, whose pose follows
-    the walking robot's CoM (:func:`vbdrake.vision.stereo.X_WH_from_com`).
-
-    .. pydrake_system::
-
-        name: HeadCameraPose
-        input_ports: [com_state, trunk_yaw]
-        output_ports: [geometry_pose, X_WC_left]
-
-    ``com_state`` is the cart-table plant's (x, y, z, and their two derivatives; 9),
-    ``trunk_yaw`` the generator's (yaw, rate, acceleration; 3). ``X_WC_left`` is the true left camera pose, the 12
-    entries of [R_WC | p_WC] row by row (the ground truth of the tracking metrics).
-    """
-
-    def __init__(self, scene_graph, cfg: ReconstructionConfig, com_height: float):
-        super().__init__()
-        self._cfg = cfg
-        self._com_height = com_height
-        self.source_id = scene_graph.RegisterSource("stereo_head")
-        self.frame_id = scene_graph.RegisterFrame(self.source_id, GeometryFrame("stereo_head"))
-        self._com_port = self.DeclareVectorInputPort("com_state", 9)
-        self._yaw_port = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._X_HC = st.X_HC(cfg, "left")
-        self.DeclareAbstractOutputPort("geometry_pose", lambda: Value(FramePoseVector()),
-                                       self._calc_pose)
-        self.DeclareVectorOutputPort("X_WC_left", 12, self._calc_X_WC)
-
-    def X_WH(self, context) -> np.ndarray:
-        com = self._com_port.Eval(context)
-        yaw = float(self._yaw_port.Eval(context)[0])
-        return st.X_WH_from_com(com[:3], yaw, self._cfg, self._com_height)
-
-    def _calc_pose(self, context, out):
-        poses = FramePoseVector()
-        poses.set_value(self.frame_id, _rigid(self.X_WH(context)))
-        out.set_value(poses)
-
-    def _calc_X_WC(self, context, out):
-        X = self.X_WH(context) @ self._X_HC
-        out.SetFromVector(X[:3, :4].ravel())
-
-
-def add_stereo_cameras(builder, scene_graph, head: HeadCameraPose, cfg: ReconstructionConfig,
+def add_stereo_cameras(builder, scene_graph, head: HeadFrame, cfg: ReconstructionConfig,
                        renderer: str = "vtk"):
     """Two RgbdSensors on the head frame, B apart along the image x axis, same orientation
     (rectified by construction). Returns (left, right)."""
@@ -89,7 +50,7 @@ def add_stereo_cameras(builder, scene_graph, head: HeadCameraPose, cfg: Reconstr
     sensors = []
     for side in ("left", "right"):
         s = builder.AddNamedSystem(f"{side}_camera", RgbdSensor(
-            head.frame_id, _rigid(st.X_HC(cfg, side)), color, depth))
+            head.frame_id, head.X_HC(side), color, depth))
         builder.Connect(scene_graph.get_query_output_port(), s.query_object_input_port())
         sensors.append(s)
     return sensors[0], sensors[1]

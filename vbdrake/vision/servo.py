@@ -29,10 +29,20 @@ def mount_offset(cam: CameraParameters) -> np.ndarray:
 
 
 def camera_pose(com_xy, yaw: float, cam: CameraParameters, com_height: float):
-    """(R_WC, p_WC) of the head camera for the CoM at (x, y, com_height) and the trunk yaw."""
-    R_WM = rot_z(yaw)
-    p_WC = np.array([com_xy[0], com_xy[1], com_height]) + R_WM @ mount_offset(cam)
-    return R_WM @ cam.R_MC(), p_WC
+    """(R_WC, p_WC) of the head camera for the CoM at (x, y, com_height) and the trunk yaw:
+    the head at :func:`vbdrake.vision.head.head_pose` with the camera mount, the camera at
+    (R_MC, 0) in it."""
+    from vbdrake.vision.head import head_pose
+
+    X = head_pose((com_xy[0], com_xy[1], com_height), yaw, mount_offset(cam))
+    return X[:3, :3] @ cam.R_MC(), X[:3, 3]
+
+
+def camera_in_head(cam: CameraParameters) -> np.ndarray:
+    """X_HC (4x4) of the servo's camera: (R_MC, 0)."""
+    X = np.eye(4)
+    X[:3, :3] = cam.R_MC()
+    return X
 
 
 def project(p_W: np.ndarray, R_WC: np.ndarray, p_WC: np.ndarray):

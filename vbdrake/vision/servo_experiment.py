@@ -33,7 +33,7 @@ from vbdrake.vision.features import (
     features_from_corners,
 )
 from vbdrake.vision.servo import camera_pose, project, rot_z, rotate_features
-from vbdrake.vision.servo_systems import FeatureStabilizer, HeadCamera, VisualServoGenerator
+from vbdrake.vision.servo_systems import FeatureStabilizer, VisualServoGenerator, head_camera
 
 RENDERER = "vtk"
 
@@ -115,13 +115,13 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
             occ = builder.AddNamedSystem("occluder", Occluder(
                 sg, cfg.occlusions, poster.center, scenario.initial_com))
             builder.Connect(occ.get_output_port(), sg.get_source_pose_port(occ.source_id))
-        head = builder.AddNamedSystem("head_camera", HeadCamera(sg, cam, params.com_height))
-        builder.Connect(head.get_output_port(), sg.get_source_pose_port(head.source_id))
+        head = builder.AddNamedSystem("head_camera", head_camera(sg, cam))
+        builder.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
         builder.Connect(built.plant.GetOutputPort("com_state"), head.GetInputPort("com_state"))
         builder.Connect(gen.GetOutputPort("trunk_yaw"), head.GetInputPort("trunk_yaw"))
         core = _core(cam)
         sensor = builder.AddNamedSystem("camera", RgbdSensor(
-            head.frame_id, head.X_HC(), ColorRenderCamera(core, False),
+            head.frame_id, head.X_HC("camera"), ColorRenderCamera(core, False),
             DepthRenderCamera(core, DepthRange(0.06, 29.0))))
         builder.Connect(sg.get_query_output_port(), sensor.query_object_input_port())
         est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
@@ -188,15 +188,11 @@ def _head_camera(builder, plant, scene_graph, cam: CameraParameters):
     """An RgbdSensor at the humanoid's left camera frame on its head, with the servo camera's
     intrinsics (those the FeatureEstimator normalizes with)."""
     from vbdrake.control import humanoid_model as hm
+    from vbdrake.vision.head import add_body_cameras
 
-    head = plant.GetBodyByName(hm.HEAD)
-    X_HC = plant.GetFrameByName(hm.LEFT_CAMERA).GetFixedPoseInBodyFrame()
-    core = _core(cam)
-    sensor = builder.AddNamedSystem("camera", RgbdSensor(
-        plant.GetBodyFrameIdOrThrow(head.index()), X_HC, ColorRenderCamera(core, False),
-        DepthRenderCamera(core, DepthRange(0.06, 29.0))))
-    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    return sensor
+    return add_body_cameras(builder, plant, scene_graph,
+                            CameraInfo(cam.width, cam.height, cam.fov_y),
+                            {"camera": hm.LEFT_CAMERA})["camera"]
 
 
 def _humanoid_scene(scenario, builder, poster):

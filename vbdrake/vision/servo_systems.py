@@ -22,7 +22,9 @@ from vbdrake.locomotion.herdt import (
 )
 from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
+from vbdrake.vision.head import HeadFrame
 from vbdrake.vision.servo import (
+    camera_in_head,
     FinalStanceRestTerm,
     ImageVisibilityConstraint,
     StandingMarginConstraint,
@@ -36,42 +38,12 @@ from vbdrake.vision.servo import (
 )
 
 
-class HeadCamera(LeafSystem):
-    """A SceneGraph geometry source with one frame, the head H, following the reduced robot:
-    at the CoM (x, y, com height) plus the camera mount, yawed with the trunk. A camera on it
-    is placed at X_HC = (R_MC, 0) (:class:`~vbdrake.parameters.CameraParameters`).
-
-    .. pydrake_system::
-
-        name: HeadCamera
-        input_ports: [com_state, trunk_yaw]
-        output_ports: [geometry_pose]
-    """
-
-    def __init__(self, scene_graph, cam: CameraParameters, com_height: float):
-        super().__init__()
-        self.cam, self.com_height = cam, com_height
-        self.source_id = scene_graph.RegisterSource("head_camera")
-        self.frame_id = scene_graph.RegisterFrame(self.source_id, GeometryFrame("head"))
-        self._com = self.DeclareVectorInputPort("com_state", 9)
-        self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self.DeclareAbstractOutputPort("geometry_pose", lambda: Value(FramePoseVector()),
-                                       self._calc)
-
-    def X_WH(self, context) -> RigidTransform:
-        c = self._com.Eval(context)
-        yaw = float(self._yaw.Eval(context)[0])
-        R = rot_z(yaw)
-        p = np.array([c[0], c[1], self.com_height]) + R @ mount_offset(self.cam)
-        return RigidTransform(RotationMatrix(R), p)
-
-    def X_HC(self) -> RigidTransform:
-        return RigidTransform(RotationMatrix(self.cam.R_MC()), np.zeros(3))
-
-    def _calc(self, context, out):
-        poses = FramePoseVector()
-        poses.set_value(self.frame_id, self.X_WH(context))
-        out.set_value(poses)
+def head_camera(scene_graph, cam: CameraParameters) -> HeadFrame:
+    """The reduced robot's head frame with the servo's camera mounted on it
+    (:class:`~vbdrake.vision.head.HeadFrame`: the mount offset of
+    :class:`~vbdrake.parameters.CameraParameters`, the camera at X_HC = (R_MC, 0), named
+    ``camera``)."""
+    return HeadFrame(scene_graph, mount_offset(cam), {"camera": camera_in_head(cam)}, name="head")
 
 
 class VisualServoGenerator(WalkingPatternGenerator):

@@ -85,15 +85,17 @@ def X_HC(cfg: ReconstructionConfig, side: str) -> np.ndarray:
     return X
 
 
+def head_mount(cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
+    """The stereo head's mount offset in the trunk frame: ``camera_forward`` ahead of the CoM,
+    at ``camera_height`` above the floor when the CoM is at ``com_height``."""
+    return np.array([cfg.camera_forward, 0.0, cfg.camera_height - com_height])
+
+
 def X_WH_from_com(com_xyz, yaw: float, cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
-    """The head pose that follows the CoM: ``camera_forward`` ahead of it along the trunk's
-    yaw, at ``camera_height`` above the floor when the CoM is at ``com_height``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    X = np.eye(4)
-    X[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    X[:3, 3] = [com_xyz[0] + c * cfg.camera_forward, com_xyz[1] + s * cfg.camera_forward,
-                com_xyz[2] - com_height + cfg.camera_height]
-    return X
+    """The stereo head's pose (:func:`vbdrake.vision.head.head_pose` with :func:`head_mount`)."""
+    from vbdrake.vision.head import head_pose
+
+    return head_pose(com_xyz, yaw, head_mount(cfg, com_height))
 
 
 # ----------------------------------------------------------------------------------------
