@@ -85,6 +85,9 @@ class HorizonProblem:
     zref_const_x: np.ndarray | None = None  # (N,) ZMP reference part from fixed feet
     zref_const_y: np.ndarray | None = None
     V: np.ndarray | None = None  # (N, m) selection of the variable footsteps
+    # Quantities derived from this problem that several terms use (a term computes one once
+    # per tick and the others read it): a fresh problem is built every solve.
+    cache: dict = dc.field(default_factory=dict)
 
     @property
     def N(self) -> int:
@@ -236,31 +239,27 @@ class FootstepVelocityTerm:
         return (math.cos(yaw) * vx - math.sin(yaw) * vy, math.sin(yaw) * vx + math.cos(yaw) * vy)
 
     def matrices(self, pb: HorizonProblem):
-        n, w = pb.n, self.weight
-        Q = np.zeros((n, n))
-        b = np.zeros(n)
-        c = 0.0
-        if w == 0.0:
-            return Q, b, c
+        landings = pb.schedule.landings
+        if self.weight == 0.0 or not landings:
+            return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
         p = pb.params
         inv = 1.0 / (2.0 * (p.single_support + p.double_support))
+        M = np.zeros((2 * len(landings), pb.n))  # rows: (x, y) residual of each footstep
+        r = np.zeros(2 * len(landings))
         last: dict = {}  # side -> index of its latest landing in the horizon
-        for j, landing in enumerate(pb.schedule.landings):
+        for j, landing in enumerate(landings):
             ref = self.world_reference(pb, j)
             prev = last.get(landing.side)
             for axis, sl in enumerate((pb.fx, pb.fy)):
-                a = np.zeros(n)
-                a[sl.start + j] = inv
-                r = -ref[axis]
+                row = 2 * j + axis
+                M[row, sl.start + j] = inv
+                r[row] = -ref[axis]
                 if prev is None:
-                    r -= inv * float(pb.feet[landing.side][axis])
+                    r[row] -= inv * float(pb.feet[landing.side][axis])
                 else:
-                    a[sl.start + prev] -= inv
-                Q += w * np.outer(a, a)
-                b += w * r * a
-                c += 0.5 * w * r * r
+                    M[row, sl.start + prev] = -inv
             last[landing.side] = j
-        return Q, b, c
+        return residual_term(self.weight, M, r)
 
 
 class ZmpCentringTerm:

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint
+from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint, residual_term
 from vbdrake.parameters import CameraParameters
 
 
@@ -173,7 +173,14 @@ def final_stance_samples(pb):
 
     The stop takes the step in progress and one more (:class:`~vbdrake.locomotion.timing.
     GaitSchedule`): its last two footsteps are QP variables, or the stance foot (fixed) and the
-    last one. Standing, the CoM comes to rest over the middle of its feet."""
+    last one. Standing, the CoM comes to rest over the middle of its feet. Computed once per
+    problem (``pb.cache``)."""
+    if "final_stance" not in pb.cache:
+        pb.cache["final_stance"] = _final_stance_samples(pb)
+    return pb.cache["final_stance"]
+
+
+def _final_stance_samples(pb):
     landings = pb.schedule.landings
     if not landings:
         return None
@@ -194,6 +201,15 @@ def final_stance_samples(pb):
 
 
 def _feature_affine(pb, cam: CameraParameters, final_stance: bool = False):
+    """:func:`_feature_affine_map`, computed once per problem and variant (the visual term
+    and the image constraints share it; ``pb.cache``)."""
+    key = ("feature_affine", id(cam), bool(final_stance))
+    if key not in pb.cache:
+        pb.cache[key] = _feature_affine_map(pb, cam, final_stance)
+    return pb.cache[key]
+
+
+def _feature_affine_map(pb, cam: CameraParameters, final_stance: bool = False):
     """(M (2k N, n), r (2k N)): the predicted features over the horizon as M x + r, from the
     measurement in ``pb.extras['features']`` (keys s (k, 2), Z (k,), com (2), yaw).
 
@@ -264,7 +280,7 @@ class VisualFeatureTerm:
             w = self.weight * self.stop_gain * N / len(final[0])
         else:
             w = self.weight
-        return w * (M.T @ M), w * (M.T @ r), 0.5 * w * float(r @ r)
+        return residual_term(w, M, r)
 
 
 class FinalStanceRestTerm:
@@ -281,15 +297,12 @@ class FinalStanceRestTerm:
         self.stopping = False
 
     def matrices(self, pb):
-        Q = np.zeros((pb.n, pb.n)); b = np.zeros(pb.n); c = 0.0
         final = final_stance_samples(pb) if self.stopping and self.weight > 0.0 else None
         if final is None:
-            return Q, b, c
-        q, w = final[0], self.weight
+            return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
+        q = final[0]
         Mx, rx, My, ry = pb.com_velocity_map()
-        for M, r in ((Mx[q], rx[q]), (My[q], ry[q])):
-            Q += w * (M.T @ M); b += w * (M.T @ r); c += 0.5 * w * float(r @ r)
-        return Q, b, c
+        return residual_term(self.weight, np.vstack([Mx[q], My[q]]), np.r_[rx[q], ry[q]])
 
 
 class StandingMarginConstraint(TightenedZmpSupportConstraint):
