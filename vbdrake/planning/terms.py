@@ -37,6 +37,14 @@ def rot(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def field_reference(vf) -> np.ndarray:
+    """v R(theta0) u: the field's reference velocity (world) at the linearization point, from
+    ``extras["vector_field"]``; zero when it is absent or its speed is 0."""
+    if vf is None or float(vf["speed"]) == 0.0:
+        return np.zeros(2)
+    return float(vf["speed"]) * (rot(float(vf["theta0"])) @ np.asarray(vf["unit"], float))
+
+
 class VectorFieldTerm:
     """(w/2) sum_j ||C_dot_j - v_ref,j(C_j)||^2 with the linearized field (eq. 5.1)."""
 
@@ -66,10 +74,8 @@ class VectorFieldTerm:
         r = np.concatenate([pm.Sv @ pb.c_hat_x, pm.Sv @ pb.c_hat_y])  # eq. 3.11
         if speed == 0.0:
             return M, r
-        theta0 = float(vf["theta0"])
         gx, gy = (float(g) for g in vf["grad"])
-        u = np.asarray(vf["unit"], float)
-        w0 = speed * (rot(theta0) @ u)  # reference at c_0
+        w0 = field_reference(vf)  # reference at c_0
         w1 = np.array([-w0[1], w0[0]])  # d w / d theta = R(theta0 + pi/2) u v
         # delta_j = grad . (C_j - c_0): affine in the jerks of both axes (eq. 3.10)
         px_free = pm.Sp @ pb.c_hat_x - pb.c_hat_x[0]
@@ -108,10 +114,7 @@ class FieldFootstepVelocityTerm(FootstepVelocityTerm):
     name = "field_footstep_velocity"
 
     def world_reference(self, pb: HorizonProblem, j: int) -> tuple[float, float]:
-        vf = pb.extras.get("vector_field")
-        if vf is None or float(vf["speed"]) == 0.0:
-            return 0.0, 0.0
-        v = float(vf["speed"]) * (rot(float(vf["theta0"])) @ np.asarray(vf["unit"], float))
+        v = field_reference(pb.extras.get("vector_field"))
         return float(v[0]), float(v[1])
 
 
