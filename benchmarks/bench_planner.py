@@ -21,7 +21,12 @@ the 20-seed in-place-rotation comparison of planner-noise against planner-holono
    against its chord and against the optimal length. The straight walk has no turn, no cusp
    and no bearing limit, so its raw ratio is what the gait's sway alone costs.
 
-Run: ``python benchmarks/bench_planner.py [--reps 7] [--ticks 300] [--rotations 20] [--path]``.
+5. ``--sway``: the same two walks for lateral ZMP margins 0.04 / 0.02 / 0.01 m (jrl-walkgen's
+   0.04 is the scenarios'), nominal speeds 0.2 / 0.3 m/s and the opt-in braking profile
+   (``planner.braking_deceleration``): how far the gait, not the planner, sets the raw path.
+
+Run: ``python benchmarks/bench_planner.py [--reps 7] [--ticks 300] [--rotations 20] [--path]
+[--sway]``.
 """
 
 from __future__ import annotations
@@ -210,6 +215,56 @@ def bench_path() -> None:
           f"{m['com_path_length_raw_m'] / (raw * optimal / chord):.3f}")
 
 
+SWAY_GAITS = [  # (lateral ZMP margin m, nominal speed m/s, braking deceleration m/s^2)
+    (0.04, 0.2, 0.0), (0.04, 0.3, 0.0), (0.02, 0.2, 0.0), (0.02, 0.3, 0.0),
+    (0.01, 0.2, 0.0), (0.01, 0.3, 0.0), (0.04, 0.2, 0.1), (0.02, 0.3, 0.1), (0.01, 0.3, 0.1),
+]
+
+
+def _sway_one(job):
+    """One gait of ``--sway``: planner-field and its straight peer; their raw and averaged
+    CoM path lengths, the final error, the sway peak to peak of the peer's middle third."""
+    from vbdrake.scenarios import load_scenario, run_scenario
+
+    margin, v, brake = job
+    gait = [f"walking.zmp_margin_y={margin}"]
+    with tempfile.TemporaryDirectory() as d:
+        sc = load_scenario("planner-field", gait + [f"planner.nominal_speed={v}",
+                                                   f"planner.braking_deceleration={brake}"])
+        m = run_scenario(sc, d, progress=False, plots=False)
+        optimal = m["optimal_length_m"]
+        window = round(2 * sc.walking.step_period / 0.005)
+        stop = round(optimal / v + sc.walking.initial_double_support, 1)
+        peer = load_scenario("walk-forward", gait + [f"reference_velocity=[{v},0,0]",
+                                                     f"stop_time={stop}", f"duration={stop + 4}"])
+        run_scenario(peer, os.path.join(d, "peer"), progress=False, plots=False)
+        traj = np.genfromtxt(os.path.join(d, "peer", "trajectory.csv"), delimiter=",",
+                             names=True)
+    raw, avg, chord = _walk_lengths(traj, window)
+    y = traj["com_y"]
+    sway = float(np.ptp(y[len(y) // 3: 2 * len(y) // 3]))
+    return (margin, v, brake, m["com_path_length_raw_m"] / optimal, m["path_length_m"] / optimal,
+            m["final_position_error_m"], m["max_abs_bearing_rad"], m["fell"], raw / chord,
+            sway)
+
+
+def bench_sway(workers: int) -> None:
+    """--sway: the raw CoM path against the gait's lateral ZMP margin and speed (and the
+    opt-in braking profile), planner-field beside its straight peer of the same gait."""
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        rows = list(ex.map(_sway_one, SWAY_GAITS))
+    print(f"\nraw CoM path against the gait ({time.perf_counter() - t0:.0f} s wall); the "
+          f"scenarios' gait is margin 0.04 m, 0.2 m/s, no braking")
+    print(f"{'ZMP margin y':>12s} {'speed':>6s} {'brake':>6s} | {'field raw/opt':>13s} "
+          f"{'avg/opt':>8s} {'goal err':>8s} {'max|bearing|':>12s} {'fell':>5s} | "
+          f"{'straight raw/chord':>18s} {'sway p-p':>8s}")
+    for r in rows:
+        print(f"{r[0]:10.2f} m {r[1]:6.2f} {r[2]:6.2f} | {r[3]:13.3f} {r[4]:8.3f} "
+              f"{r[5] * 100:6.1f} cm {r[6]:12.3f} {r[7]!s:>5s} | {r[8]:18.3f} "
+              f"{r[9] * 100:6.1f} cm")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=7)
@@ -220,6 +275,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--path", action="store_true",
                     help="also compare planner-field's CoM path with a straight walk's")
+    ap.add_argument("--sway", action="store_true",
+                    help="also tabulate the raw CoM path against the gait's lateral ZMP "
+                         "margin and speed (planner-field and its straight peer)")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     bench_grid(args.reps)
@@ -228,6 +286,8 @@ def main(argv=None) -> int:
         bench_rotations(args.rotations, args.duration, args.workers)
     if args.path:
         bench_path()
+    if args.sway:
+        bench_sway(args.workers)
     return 0
 
 

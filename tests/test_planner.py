@@ -354,6 +354,29 @@ def test_localization_noise_is_seeded_white_with_the_configured_spread():
     assert not np.allclose(other.noise(11)[0], system.noise(11)[0])
 
 
+def test_braking_profile_decelerates_at_the_configured_rate_to_the_stop():
+    # walking the approach speed v(d) towards the stop, dv/dt = v dv/dd = a: a constant
+    # deceleration that reaches min_speed at d = 0, from nominal_speed at (v^2 - vmin^2) / 2a
+    system, cfg = _vf_system(braking_deceleration=0.1)
+    a, vmin, vnom = 0.1, cfg.min_speed, cfg.nominal_speed
+    d0 = (vnom ** 2 - vmin ** 2) / (2 * a)
+    assert system.approach_speed(d0) == pytest.approx(vnom, rel=1e-12)
+    assert system.approach_speed(0.0) == pytest.approx(vmin, rel=1e-12)
+    d, dt, t, v = d0, 1e-4, 0.0, []
+    while d > 0:
+        v.append(system.approach_speed(d))
+        d -= v[-1] * dt
+        t += dt
+    decel = -np.diff(v) / dt
+    np.testing.assert_allclose(decel[10:-10], a, rtol=1e-3)
+    assert t == pytest.approx((vnom - vmin) / a, rel=1e-3)
+    # without it, the linear taper nominal_speed d / slow_radius, floored at min_speed
+    taper, cfg0 = _vf_system()
+    assert taper.approach_speed(cfg0.slow_radius) == pytest.approx(cfg0.nominal_speed)
+    assert taper.approach_speed(0.5 * cfg0.slow_radius) == pytest.approx(0.5 * cfg0.nominal_speed)
+    assert taper.approach_speed(0.01) == cfg0.min_speed
+
+
 def test_arrival_stops_the_command():
     system, _ = _vf_system()
     out = _eval_vf(system, GOAL + [0.01, 0.0], yaw=0.0, t=2.0)
@@ -520,7 +543,7 @@ def test_planner_field_reaches_the_goal_keeping_the_landmark_in_view(field_run):
     assert "planner_vector_field" in (d / "diagram.dot").read_text()
 
 
-def test_planner_field_com_path_is_within_ten_percent_of_the_optimal_length(field_run):
+def test_planner_field_gait_averaged_com_path_is_within_ten_percent_of_the_optimal_length(field_run):
     m, traj, _, _ = field_run
     assert m["optimal_length_m"] == pytest.approx(shortest_path(START, GOAL, LANDMARK, PHI).length)
     # path_length_m: the CoM path averaged over one gait cycle (the sway averages out). The

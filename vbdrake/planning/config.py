@@ -40,6 +40,9 @@ class PlannerConfig:
     lateral_speed: float = 0.1  # m/s of the lateral (holonomic) motion, §5.3
     slow_radius: float = 0.3  # m
     min_speed: float = 0.05  # m/s
+    # m/s^2: > 0 replaces the linear taper by a constant deceleration to min_speed at the
+    # stop (the goal; the in-place rotation, rotation_depth past its locus)
+    braking_deceleration: float = 0.0
     max_acceleration: float = 0.15  # m/s^2 of the reference velocity (world)
     goal_tolerance: float = 0.05  # m
     capture_radius: float = 0.15  # m: the final approach goes straight to the goal
@@ -104,7 +107,7 @@ class PlannerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"planner.{name} must be a positive number, got {v!r}")
-        nonneg = ("footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
+        nonneg = ("braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
                   "noise_yaw_std_deg", "obstacle_margin", "shadow_margin")
         for name in nonneg:
             v = getattr(self, name)

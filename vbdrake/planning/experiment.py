@@ -46,7 +46,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from vbdrake.planning.field import (
     HOLONOMIC_COLOR,
-    LANDMARK_COLOR,
     FieldGrid,
     build_field_grid,
     draw_field,

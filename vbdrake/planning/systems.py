@@ -75,7 +75,8 @@ class PlannerVectorField(LeafSystem):
       estimate (§5.2.2); s = +1 forward / -1 backward / 0 lateral; the synthesis region label
       (-1 during the final approach); e = +-1 for lateral motion (§5.3); the speed: nominal, tapered linearly to min_speed
       within slow_radius of the final goal and of an in-place rotation ahead on the path (the
-      cusp of the synthesis, where v* = 0), capped so that the heading turns at most
+      cusp of the synthesis, where v* = 0) -- or, with braking_deceleration > 0, braking at
+      that constant rate to min_speed at the goal and rotation_depth past the locus -- capped so that the heading turns at most
       max_heading_rate along the field (|grad theta . v| on the spirals near the landmark),
       scaled from 1 to 0 as the trunk's (estimated) yaw
       is misaligned with theta* by align_full to align_stop (the unicycle turns in place
@@ -180,6 +181,9 @@ class PlannerVectorField(LeafSystem):
                     sample = field.lookup(px, py, prefer_mode, cfg.mode_hysteresis)
                 elif step == 2:  # forward -> backward: turn once clearly past the locus
                     sample = field.lookup(px, py, prefer_mode, cfg.rotation_depth)
+            past = 0.0  # m the estimate is past the forward mode's nodes (held by hysteresis)
+            if prefer_mode in MODE_RANK and sample.node != field.node(px, py):
+                past = math.hypot(px - field.x[sample.node[1]], py - field.y[sample.node[0]])
             theta0, gx, gy = sample.theta0, sample.dtheta_dx, sample.dtheta_dy
             sign, lateral, region = sample.speed_sign, sample.lateral, sample.region
             to_rotation = sample.to_rotation
@@ -191,10 +195,11 @@ class PlannerVectorField(LeafSystem):
                     theta0, sign = 0.0, 0
         speed = cfg.lateral_speed if lateral and region != REGION_CAPTURE else cfg.nominal_speed
         if last:  # slow down to the goal
-            speed = min(speed, max(cfg.min_speed, cfg.nominal_speed * d / cfg.slow_radius))
+            speed = min(speed, self.approach_speed(d))
         if sign > 0 and math.isfinite(to_rotation):  # and to the in-place rotation
-            speed = min(speed, max(cfg.min_speed,
-                                   cfg.nominal_speed * to_rotation / cfg.slow_radius))
+            if cfg.braking_deceleration > 0:  # which starts rotation_depth past the locus
+                to_rotation = max(0.0, to_rotation + cfg.rotation_depth - past)
+            speed = min(speed, self.approach_speed(to_rotation))
         # the heading may turn at most max_heading_rate along the field: slower on the tight
         # curves near the landmark (the humanoid's feet lag a fast turn and it drifts outwards)
         dir_w = motion_direction(theta0, sign, lateral)
@@ -212,6 +217,19 @@ class PlannerVectorField(LeafSystem):
             speed = 0.0
         return np.array([float(wrap_angle(theta0 - yaw_noise)), gx, gy, float(sign),
                          float(region), float(lateral), speed])
+
+    def approach_speed(self, distance: float) -> float:
+        """The speed allowed ``distance`` m before a stop (the goal, an in-place rotation):
+        with ``braking_deceleration`` a > 0, sqrt(min_speed^2 + 2 a d), a constant
+        deceleration that reaches min_speed at the stop; otherwise nominal_speed d /
+        slow_radius, a linear taper; at least min_speed."""
+        cfg = self.config
+        d = max(0.0, float(distance))
+        if cfg.braking_deceleration > 0:
+            v = math.sqrt(cfg.min_speed ** 2 + 2.0 * cfg.braking_deceleration * d)
+        else:
+            v = cfg.nominal_speed * d / cfg.slow_radius
+        return max(cfg.min_speed, v)
 
     # -- update --------------------------------------------------------------------------
     def _update(self, context, discrete_state):
