@@ -239,3 +239,16 @@ def test_cli_sweep(ray_cluster, tmp_path, capsys):
     assert "walking.comheight" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
 
+
+
+def test_summary_columns_are_unique_when_a_metric_repeats_the_seed(tmp_path):
+    # the planner kind writes its seed into metrics.json; summary.csv keeps one seed column,
+    # the run's (csv.DictReader would silently keep the last of two)
+    spec = plan_campaign("planner-field", 2, [], ["duration=1"])[1]
+    rec = RunRecord(spec, "ok", "", 0.0, {"seed": spec.seed, "final_position_error_m": 0.5})
+    write_summary(tmp_path / "summary.csv", [rec])
+    with open(tmp_path / "summary.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    assert len(header) == len(set(header)), header
+    assert header.count("seed") == 1
+    assert read_summary(tmp_path / "summary.csv")[0]["seed"] == str(spec.seed) == "1"

@@ -466,6 +466,9 @@ def test_in_place_rotation_count():
     ("planner.phi_max=1.7", "phi_max"), ("planner.goal=[0,0]", "coincides"),
     ("planner.noise_position_std=-1", "noise_position_std"),
     ("planner.obstacles=[{center: [1, 1], radius: -1}]", "obstacles"),
+    # the optimal path for phi 0.30 passes 0.127 m from the landmark (a point the robot
+    # would walk onto), inside the 0.2 m clearance
+    ("planner.phi_max=0.35", "landmark_clearance"),
 ])
 def test_bad_planner_config_is_a_clear_error(override, word):
     sc = load_scenario("planner-field", [override])

@@ -90,6 +90,18 @@ from pathlib import Path
 TIMING_METRICS = ("wall_s", "wall_s_total", "run_wall_s", "rtf",  # the runner, the campaign
                   "field_build_s", "plan_s", "build_s")  # the planner kind
 DEFAULT_PLOT_METRICS = ("mean_velocity_0", "zmp_margin_min_m", "push_recovered")
+# What a sweep plots when --plot-metric is not given, by scenario kind (others: the above).
+KIND_PLOT_METRICS = {
+    "planner": ("final_position_error_m", "in_place_rotations", "max_abs_bearing_rad"),
+    "servo": ("steps_to_converge", "final_position_error_m", "zmp_margin_min_m"),
+    "reconstruct": ("completeness", "ate_rmse_m"),
+    "rough": ("landing_height_error_max_m", "zmp_margin_min_m", "fell"),
+}
+
+
+def default_plot_metrics(kind: str) -> tuple[str, ...]:
+    """The summary.csv columns a sweep of a ``kind`` scenario plots by default."""
+    return KIND_PLOT_METRICS.get(kind, DEFAULT_PLOT_METRICS)
 DEFAULT_TIMEOUT_S = 600.0
 # A task that has not answered this long after its run's timeout is cancelled by force (Ray).
 CANCEL_GRACE_S = 30.0
@@ -554,6 +566,9 @@ def summary_table(records: Sequence[RunRecord]) -> tuple[list[str], list[list[st
         flat = flatten_metrics(r.metrics) if r.metrics else {}
         flats.append(flat)
         metric_cols.update(dict.fromkeys(flat))
+    fixed = ["run_id", *keys, "seed", "status", "error", "run_wall_s"]
+    for name in fixed:  # a metric of the same name (the planner's seed) is the run's own
+        metric_cols.pop(name, None)
     header = ["run_id", *keys, "seed", *metric_cols, "status", "error", "run_wall_s"]
     rows = []
     for r, flat in zip(records, flats):
@@ -820,7 +835,9 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="also write each run's PNGs")
     p.add_argument("--plot-metric", action="append", metavar="METRIC",
                    help="a summary.csv column to plot against the swept values (repeatable; "
-                        f"default {', '.join(DEFAULT_PLOT_METRICS)})")
+                        f"default by the scenario's kind: {', '.join(DEFAULT_PLOT_METRICS)}; "
+                        + "; ".join(f"{k}: {', '.join(v)}" for k, v in KIND_PLOT_METRICS.items())
+                        + ")")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
     return p
@@ -829,6 +846,10 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
 def cmd_sweep(args) -> int:
     try:
         plan = plan_campaign(args.scenario, args.seeds, args.grid, args.set)
+        from vbdrake.scenarios import load_scenario
+
+        plot_names = args.plot_metric or default_plot_metrics(
+            load_scenario(args.scenario, list(args.set or [])).kind)
     except ValueError as exc:
         print(f"vbdrake: {exc}", file=sys.stderr)
         return 2
@@ -839,7 +860,7 @@ def cmd_sweep(args) -> int:
     try:
         result = run_campaign(plan, out, engine=args.engine or "auto", address=args.address,
                               timeout=args.timeout, plots=args.plots,
-                              plot_metric_names=args.plot_metric or DEFAULT_PLOT_METRICS,
+                              plot_metric_names=plot_names,
                               workers=args.workers,
                               progress=not args.quiet)
     except ValueError as exc:

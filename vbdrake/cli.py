@@ -43,7 +43,12 @@ def _cmd_run(args) -> int:
         if k in metrics:
             summary[k] = metrics[k]
     print(json.dumps(summary, indent=1))
-    print(f"Results in {out}/ (metrics.json, trajectory.csv, footsteps.csv, *.png, replay.html)")
+    names = [n for n in ("metrics.json", "trajectory.csv", "footsteps.csv", "features.csv")
+             if (Path(out) / n).exists()]
+    if any(Path(out).glob("*.png")):
+        names.append("*.png")
+    names += [n for n in ("replay.html", "diagram.dot") if (Path(out) / n).exists()]
+    print(f"Results in {out}/ ({', '.join(names)})")
     return 0
 
 

@@ -32,6 +32,10 @@ class PlannerConfig:
     # rad: the synthesis is computed for phi_max - planning_margin, so that on its spirals
     # (bearing at the limit) the trunk keeps room to turn ahead of the path
     planning_margin: float = 0.05
+    # m: the planned path must keep this far from the landmark (the CoM cuts 0.1 m inside it
+    # near the in-place rotation; with phi_max 0.35 the path passes 0.13 m from it and the
+    # robot walks onto the landmark's point, where the field is singular)
+    landmark_clearance: float = 0.2
 
     # Following the field (thesis §5.2.2): |v_ref| = nominal_speed, tapered linearly to
     # min_speed inside slow_radius of the final goal; arrived (command zero, the generator
@@ -107,7 +111,7 @@ class PlannerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"planner.{name} must be a positive number, got {v!r}")
-        nonneg = ("braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
+        nonneg = ("landmark_clearance", "braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
                   "noise_yaw_std_deg", "obstacle_margin", "shadow_margin")
         for name in nonneg:
             v = getattr(self, name)

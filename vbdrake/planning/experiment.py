@@ -28,7 +28,8 @@ planning_margin), ``in_place_rotations`` (landings after which the stance -- the
 and mean yaw of both feet -- turned more than 0.2 rad while translating less than 0.05 m),
 ``max_abs_bearing_rad``, ``max_yaw_rate_rad_s`` (trunk), ``arrival_time_s``,
 ``time_lateral_s``, ``time_backward_s``, ``min_obstacle_clearance_m`` (CoM and feet centres
-to the obstacle disks, negative inside), the sub-goals, the noise and the field build time.
+to the obstacle disks, negative inside), the sub-goals, the noise and the field build time. ``reference_velocity`` is null: the
+planner's ``command`` (the ``ref_*`` columns) replaces the scenario's constant source.
 Plots: ``planner_xy.png`` (Fig. 5.3/5.4/5.7), ``planner_goal_zoom.png`` (Fig. 5.5),
 ``planner_velocities.png`` (Fig. 5.6), ``planner_bearing.png``, ``planner_transition.png``
 (Fig. 5.8, when lateral motion occurred).
@@ -111,6 +112,12 @@ def make_plan(scenario) -> PlannerPlan:
     else:
         path, length, _ = trace_optimal_path(start, goal, landmark, phi)
         segments = [Segment(start, goal, path, direct, 0)]
+    near = min(float(np.min(np.hypot(*(s.path - landmark).T))) for s in segments)
+    if near < cfg.landmark_clearance:
+        raise ValueError(f"the optimal path for phi {phi:g} rad (phi_max - planning_margin) "
+                         f"passes {near:.3f} m from the landmark, inside planner."
+                         f"landmark_clearance {cfg.landmark_clearance:g} m: the robot would "
+                         f"walk into it; widen phi_max or move the start or the goal")
     subgoals = np.array([s.q for s in segments])
     band = cfg.holonomic_band if cfg.holonomic else 0.0
     fields = [build_field_grid(q, landmark, phi, center=center, extent=ext,
@@ -253,6 +260,7 @@ def _extra_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
     feet = np.array([[f.x, f.y] for f in st.placed])
     clearance = obstacle_clearance(np.vstack([xy, feet]), cfg.obstacles)
     return {
+        "reference_velocity": None,  # the planner's command replaced the scenario's source
         "phi_max_rad": cfg.phi_max,
         "reach_tolerance_m": REACH_TOLERANCE,
         "reached_goal": bool(err <= REACH_TOLERANCE),
@@ -330,7 +338,9 @@ def _draw_run(ax, scenario, plan: PlannerPlan, gen, table, context, zoom=None):
                 zorder=2.6, label="localization estimate")
     ax.plot(table["com_x"], table["com_y"], color=COM_COLOR, lw=1.4, zorder=5, label="CoM")
     ax.plot(table["zmp_x"], table["zmp_y"], color=ZMP_COLOR, lw=0.8, zorder=4.5, label="CoP")
-    ax.plot(*plan.start, "o", color="tab:green", mec="k", ms=8, zorder=6, label="start")
+    in_view = zoom is None or all(lo <= c <= hi for c, (lo, hi) in zip(plan.start, zoom))
+    if in_view:  # the legend lists only what the axes show
+        ax.plot(*plan.start, "o", color="tab:green", mec="k", ms=8, zorder=6, label="start")
     if zoom is not None:
         (x0, x1), (y0, y1) = zoom
         ax.set_xlim(x0, x1)
@@ -379,7 +389,7 @@ def _plots(scenario, plan: PlannerPlan, gen, out, table, context) -> None:
     fig = Figure(figsize=(8.5, 8.0))
     ax = fig.add_subplot()
     _draw_run(ax, scenario, plan, gen, table, context)
-    ax.set_title(f"{name}: vector field, footsteps, CoM and CoP (phi_max = {cfg.phi_max:g} "
+    ax.set_title(f"{name}: vector field, footsteps, CoM and CoP\n(phi_max = {cfg.phi_max:g} "
                  f"rad{noise}{holo})", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "planner_xy.png", dpi=110)
