@@ -354,3 +354,94 @@ def test_tilted_sole_rotation_puts_the_sole_normal_on_the_planes(a, b):
     assert np.allclose(R[:, 2], n_world, atol=tol)
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
     assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(yaw)
+
+
+def test_cop_of_a_sole_tipped_onto_its_toe_is_on_the_edge_of_its_contact_footprint():
+    """A right sole tilted toe-down (pitch 0.02) and onto its outer edge (roll 0.02), the robot
+    sliding forward at 0.1 m/s, touches the ground with its two toe spheres only. The plant's
+    contact points (its sampled contact results, of the last step) are then corners of the
+    sole's contact footprint (below the sphere centres) at the sole pose SolePoses reports (the
+    configuration that step started from, one step before the plant's state), and the
+    measured CoP, their mean weighted by the normal forces, lies on the footprint's front
+    edge: cop_margins is 0 to rounding. The flat sole rectangle at the sole's (x, y, yaw) would
+    put that CoP outside by about r sin(pitch) - a (1 - cos(pitch)) (rough-stairs,
+    t = 5.475 s: -2.4e-5 m), and the footprint of the plant's current state, one step on,
+    is already 0.3 um off (rough-stairs, t = 5.485 s: -7.5e-7 m)."""
+    from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+    from pydrake.multibody.math import SpatialVelocity
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.systems.analysis import Simulator
+
+    from vbdrake.control.experiment import SOLE_POSE_FIELDS, SolePoses, sole_contact_footprint
+    from vbdrake.control.systems import FootForceEstimator
+    from vbdrake.locomotion.support import signed_distance_to_polygon, sole_polygon
+
+    foot = FootGeometry()
+    h = 1e-3
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
+        time_step=h, discrete_contact_approximation="lagged"), builder)  # as the scenarios
+    hm.add_humanoid(plant)
+    hm.add_ground(plant)
+    plant.Finalize()
+    ffe = builder.AddSystem(FootForceEstimator(plant))
+    soles = builder.AddSystem(SolePoses(plant))
+    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
+    builder.Connect(plant.get_state_output_port(), soles.get_input_port())
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    yaw = 0.4
+    hm.set_standing_pose(plant, pc, 0.3, -0.1, yaw)
+    n = len(SOLE_POSE_FIELDS)
+
+    def table():
+        s = soles.get_output_port().Eval(soles.GetMyContextFromRoot(ctx))
+        fn = ffe.GetOutputPort("foot_normal_forces").Eval(ffe.GetMyContextFromRoot(ctx))
+        cop = ffe.GetOutputPort("cop").Eval(ffe.GetMyContextFromRoot(ctx))
+        t = {"t": np.zeros(1), "cop_x": cop[:1], "cop_y": cop[1:], "fn_left": fn[:1],
+             "fn_right": fn[1:]}
+        for i, side in enumerate(hm.SIDES):
+            t |= {f"{side}_sole_{k}": s[n * i + j:n * i + j + 1]
+                  for j, k in enumerate(SOLE_POSE_FIELDS)}
+        return t
+
+    # Flat, the footprint is the sole rectangle.
+    X_WS = plant.GetFrameByName(hm.SOLE_FRAMES["right"]).CalcPoseInWorld(pc)
+    pose = [*X_WS.translation(), yaw, 0.0, 0.0]
+    np.testing.assert_allclose(sole_contact_footprint(pose, foot),
+                               sole_polygon(pose[0], pose[1], yaw, foot), atol=1e-12)
+
+    # Tilt the whole robot about the right toe edge's midpoint, in the sole's axes, and lower
+    # it 2 mm: the right toe spheres sink 3.4 and 0.6 mm; the heels and the left foot stay
+    # clear by more than 0.5 mm. Two steps later, the robot pushed forward.
+    pelvis = plant.GetBodyByName(hm.PELVIS)
+    p_pivot = X_WS @ np.array([0.5 * foot.length, 0.0, 0.0])
+    R_yaw = RotationMatrix.MakeZRotation(yaw)
+    R_tilt = R_yaw @ RotationMatrix(RollPitchYaw(0.02, 0.02, 0.0)) @ R_yaw.inverse()
+    X_tilt = (RigidTransform(p_pivot - [0.0, 0.0, 0.002]) @ RigidTransform(R_tilt)
+              @ RigidTransform(-p_pivot))
+    plant.SetFreeBodyPose(pc, pelvis, X_tilt @ plant.GetFreeBodyPose(pc, pelvis))
+    plant.SetFreeBodySpatialVelocity(pc, pelvis, SpatialVelocity(np.zeros(3), [0.1, 0.0, 0.0]))
+    simulator = Simulator(diagram, ctx)
+    simulator.Initialize()
+    simulator.AdvanceTo(2 * h)
+
+    results = plant.get_contact_results_output_port().Eval(pc)
+    foot_body = plant.GetBodyByName(hm.FOOT_BODIES["right"]).index()
+    infos = [results.point_pair_contact_info(i) for i in range(results.num_point_pair_contacts())]
+    assert len(infos) == 2 and all(foot_body in (c.bodyA_index(), c.bodyB_index()) for c in infos)
+    t = table()
+    assert t["fn_left"][0] == 0.0 and t["fn_right"][0] > 30.0
+    pose = [t[f"right_sole_{k}"][0] for k in SOLE_POSE_FIELDS]
+    toes = sole_contact_footprint(pose, foot)[[0, 3]]  # (a, b) and (a, -b)
+    X_now = plant.GetFrameByName(hm.SOLE_FRAMES["right"]).CalcPoseInWorld(pc)
+    rpy = X_now.rotation().ToRollPitchYaw()
+    toes_now = sole_contact_footprint([*X_now.translation(), rpy.yaw_angle(), rpy.roll_angle(),
+                                       rpy.pitch_angle()], foot)[[0, 3]]
+    for c in infos:
+        assert np.min(np.linalg.norm(toes - c.contact_point()[:2], axis=1)) < 1e-12
+        assert np.min(np.linalg.norm(toes_now - c.contact_point()[:2], axis=1)) > 1e-7
+    assert abs(cop_margins(t, foot)[0]) < 1e-12
+    flat_rectangle = sole_polygon(pose[0], pose[1], pose[3], foot)
+    assert signed_distance_to_polygon((t["cop_x"][0], t["cop_y"][0]), flat_rectangle) < -4e-5

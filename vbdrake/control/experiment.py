@@ -71,8 +71,18 @@ class PelvisPush(LeafSystem):
         out.SetFromVector(self._forces[self._piece(context.get_time())])
 
 
+SOLE_POSE_FIELDS = ("x", "y", "z", "yaw", "roll", "pitch")  # per foot, in SolePoses' output
+
+
 class SolePoses(LeafSystem):
-    """Measured sole poses (x, y, z, yaw) of both feet and the pelvis height (9)."""
+    """Measured sole poses (x, y, z, yaw, roll, pitch: ``p_WS`` and R_WS = Rz(yaw) Ry(pitch)
+    Rx(roll)) of both feet and the pelvis height (13), at the configuration the plant's
+    contact results were computed at. A discrete plant with sampled output ports reports the
+    contact results of its last step, computed at the configuration that step started from,
+    one time step before its state: this system then keeps the poses of the state each
+    step starts from (its state, set with each of the plant's steps by an unrestricted update
+    that reads the state the plant's step reads), so the measured CoP and the soles under it
+    are of the same instant."""
 
     def __init__(self, plant):
         super().__init__()
@@ -82,7 +92,17 @@ class SolePoses(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
         self._frames = [plant.GetFrameByName(hm.SOLE_FRAMES[s]) for s in hm.SIDES]
         self._pelvis = plant.GetFrameByName(hm.PELVIS)
-        self.DeclareVectorOutputPort("sole_poses", 9, self._calc)
+        n = 2 * len(SOLE_POSE_FIELDS) + 1
+        if plant.time_step() > 0.0 and plant.has_sampled_output_ports():
+            poses = self.DeclareDiscreteState(n)
+            self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(plant.time_step(), 0.0, self._update)
+            self.DeclareStateOutputPort("sole_poses", poses)
+        else:  # the contact results are the current state's
+            self.DeclareVectorOutputPort("sole_poses", n, self._calc)
+
+    def _update(self, context, state):
+        self._calc(context, state.get_mutable_discrete_state().get_mutable_vector(0))
 
     def _calc(self, context, out):
         self.plant.SetPositionsAndVelocities(self._ctx, self._state_port.Eval(context))
@@ -90,7 +110,9 @@ class SolePoses(LeafSystem):
         for fr in self._frames:
             X = fr.CalcPoseInWorld(self._ctx)
             R = X.rotation().matrix()
-            vals += [*X.translation(), math.atan2(R[1, 0], R[0, 0])]
+            rpy = X.rotation().ToRollPitchYaw()
+            vals += [*X.translation(), math.atan2(R[1, 0], R[0, 0]), rpy.roll_angle(),
+                     rpy.pitch_angle()]
         vals.append(self._pelvis.CalcPoseInWorld(self._ctx).translation()[2])
         out.SetFromVector(vals)
 
@@ -155,11 +177,12 @@ def humanoid_columns(loggers, context) -> dict:
     s = loggers["soles"].FindLog(context).data()
     fn = loggers["fn"].FindLog(context).data()
     zmp = loggers["zmp"].FindLog(context).data()
-    cols = {"cop_x": zmp[0], "cop_y": zmp[1], "pelvis_z": s[8], "fn_left": fn[0],
+    cols = {"cop_x": zmp[0], "cop_y": zmp[1], "pelvis_z": s[-1], "fn_left": fn[0],
             "fn_right": fn[1]}
+    n = len(SOLE_POSE_FIELDS)
     for i, side in enumerate(hm.SIDES):
-        for j, k in enumerate(("x", "y", "z", "yaw")):
-            cols[f"{side}_sole_{k}"] = s[4 * i + j]
+        for j, k in enumerate(SOLE_POSE_FIELDS):
+            cols[f"{side}_sole_{k}"] = s[n * i + j]
     cols["com_z"] = loggers["com"].FindLog(context).data()[2]
     cols["com_ref_z"] = loggers["com_ref"].FindLog(context).data()[2]
     return cols
@@ -247,15 +270,35 @@ def write_measured_footsteps(out, table) -> None:
                         f"{s['t_land']:.4f}", "" if math.isnan(s["t_lift"]) else f"{s['t_lift']:.4f}"])
 
 
+def sole_contact_footprint(pose, foot) -> np.ndarray:
+    """Where a sole touches flat ground, in world xy, ccw (4, 2): below the centres of its four
+    corner spheres, ``p_WS + R_WS (cx, cy, r)`` (``pose`` is the sole's x, y, z, yaw, roll,
+    pitch as in SOLE_POSE_FIELDS). Flat, this is the sole rectangle
+    (support.sole_polygon); tilted by an angle theta the spheres roll, each point moving
+    about r sin(theta) out on the lowered side (r = SOLE_CONTACT_RADIUS), so the plant's
+    contact points, and a CoP on a sole's edge, can lie outside the flat rectangle."""
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    x, y, z, yaw, roll, pitch = pose
+    R_WS = RotationMatrix(RollPitchYaw(roll, pitch, yaw)).matrix()
+    p_SC = np.column_stack([foot.corners(), np.full(4, hm.SOLE_CONTACT_RADIUS)])  # centres
+    return (p_SC @ R_WS.T)[:, :2] + np.array([x, y])
+
+
 def cop_margins(table, foot, threshold: float = 30.0) -> np.ndarray:
-    """Signed distance of the measured CoP to the measured support polygon (the soles in
-    contact, by their normal force), per tick; NaN with no foot in contact."""
-    from vbdrake.locomotion.support import convex_hull, signed_distance_to_polygon, sole_polygon
+    """Signed distance of the measured CoP to the measured support polygon (the contact
+    footprints of the soles in contact, by their normal force: sole_contact_footprint), per
+    tick; NaN with no foot in contact. The CoP is the contact points' mean weighted by their
+    normal forces, and with the spheres on flat ground (a floor, a tread) the contact points are
+    the footprints' corners, so the CoP cannot leave that polygon: 0 is a CoP on its edge (the
+    foot tipping over it). A contact off those corners (a sphere on a tread's edge, the shell
+    in a stub) can put it outside."""
+    from vbdrake.locomotion.support import convex_hull, signed_distance_to_polygon
 
     out = np.full(len(table["t"]), math.nan)
     for i in range(len(out)):
-        polys = [sole_polygon(table[f"{s}_sole_x"][i], table[f"{s}_sole_y"][i],
-                              table[f"{s}_sole_yaw"][i], foot)
+        polys = [sole_contact_footprint([table[f"{s}_sole_{k}"][i] for k in SOLE_POSE_FIELDS],
+                                        foot)
                  for s in hm.SIDES if table[f"fn_{s}"][i] > threshold]
         if not polys or not np.isfinite(table["cop_x"][i]):
             continue
