@@ -24,6 +24,8 @@ the 20-seed in-place-rotation comparison of planner-noise against planner-holono
 5. ``--sway``: the same two walks for lateral ZMP margins 0.04 / 0.02 / 0.01 m (jrl-walkgen's
    0.04 is the scenarios'), nominal speeds 0.2 / 0.3 m/s and the opt-in braking profile
    (``planner.braking_deceleration``): how far the gait, not the planner, sets the raw path.
+   ``--path`` and ``--sway`` also print the least raw CoM path any controller with the gait
+   can have on a straight walk (:func:`vbdrake.locomotion.sway.minimum_com_path`).
 
 Run: ``python benchmarks/bench_planner.py [--reps 7] [--ticks 300] [--rotations 20] [--path]
 [--sway]``.
@@ -41,6 +43,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from vbdrake.locomotion.herdt import VelocityTrackingTerm
+from vbdrake.locomotion.sway import minimum_com_path
 from vbdrake.planning.field import build_field_grid
 
 
@@ -213,6 +216,12 @@ def bench_path() -> None:
           f"{raw / chord:8.3f} {avg / chord:8.3f}   (against its chord {chord:.3f} m)")
     print(f"planner-field raw / straight walk raw: "
           f"{m['com_path_length_raw_m'] / (raw * optimal / chord):.3f}")
+    bound = minimum_com_path(sc.walking, v)
+    in_place = minimum_com_path(sc.walking, 1e-3).path_per_stride / 2
+    print(f"least raw CoM path of any controller with this gait (vbdrake.locomotion.sway: the "
+          f"LIPM, the ZMP in its support,\nperiodic straight walk at {v} m/s): "
+          f"{bound.ratio:.3f} x the line (sway {bound.sway_peak_to_peak * 100:.1f} cm peak to "
+          f"peak); stepping in place: {in_place:.4f} m per step")
 
 
 SWAY_GAITS = [  # (lateral ZMP margin m, nominal speed m/s, braking deceleration m/s^2)
@@ -245,7 +254,7 @@ def _sway_one(job):
     sway = float(np.ptp(y[len(y) // 3: 2 * len(y) // 3]))
     return (margin, v, brake, m["com_path_length_raw_m"] / optimal, m["path_length_m"] / optimal,
             m["final_position_error_m"], m["max_abs_bearing_rad"], m["fell"], raw / chord,
-            sway)
+            sway, minimum_com_path(sc.walking, v).ratio)
 
 
 def bench_sway(workers: int) -> None:
@@ -258,11 +267,13 @@ def bench_sway(workers: int) -> None:
           f"scenarios' gait is margin 0.04 m, 0.2 m/s, no braking")
     print(f"{'ZMP margin y':>12s} {'speed':>6s} {'brake':>6s} | {'field raw/opt':>13s} "
           f"{'avg/opt':>8s} {'goal err':>8s} {'max|bearing|':>12s} {'fell':>5s} | "
-          f"{'straight raw/chord':>18s} {'sway p-p':>8s}")
+          f"{'straight raw/chord':>18s} {'sway p-p':>8s} {'least raw/chord':>15s}")
     for r in rows:
         print(f"{r[0]:10.2f} m {r[1]:6.2f} {r[2]:6.2f} | {r[3]:13.3f} {r[4]:8.3f} "
               f"{r[5] * 100:6.1f} cm {r[6]:12.3f} {r[7]!s:>5s} | {r[8]:18.3f} "
-              f"{r[9] * 100:6.1f} cm")
+              f"{r[9] * 100:6.1f} cm {r[10]:15.3f}")
+    print("least raw/chord: vbdrake.locomotion.sway.minimum_com_path, the shortest CoM path of "
+          "any controller with that gait on a periodic straight walk")
 
 
 def main(argv=None) -> int:

@@ -552,7 +552,8 @@ def test_planner_field_gait_averaged_com_path_is_within_ten_percent_of_the_optim
     # path_length_m: the CoM path averaged over one gait cycle (the sway averages out). The
     # raw 5 ms path is not within 10 %: a straight walk of the same length with this gait
     # already has a raw CoM path 17 % longer than its chord (benchmarks/bench_planner.py
-    # --path), so no planner can bring it there.
+    # --path), and no controller with this gait can walk a straight line at 0.2 m/s with
+    # less than 9.8 % (test_sway.py), so no planner can bring it there.
     assert m["path_length_m"] <= 1.10 * m["optimal_length_m"]
     xy = np.column_stack([traj["com_x"], traj["com_y"]])
     assert m["com_path_length_raw_m"] == pytest.approx(
