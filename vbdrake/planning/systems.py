@@ -73,14 +73,15 @@ class PlannerVectorField(LeafSystem):
       estimate (theta* - yaw error, so that the heading and velocity the robot commands in its
       believed frame land where it believes); the gradient of the grid node closest to the
       estimate (§5.2.2); s = +1 forward / -1 backward / 0 lateral; the synthesis region label
-      (-1 during the final approach); e = +-1 for lateral motion (§5.3); the speed: nominal, tapered linearly to min_speed
-      within slow_radius of the final goal and of an in-place rotation ahead on the path (the
-      cusp of the synthesis, where v* = 0) -- or, with braking_deceleration > 0, braking at
-      that constant rate to min_speed at the goal and rotation_depth past the locus -- capped so that the heading turns at most
+      (-1 during the final approach); e = +-1 for lateral motion (§5.3); the speed: nominal,
+      tapered linearly to min_speed within slow_radius of the final goal and of an in-place
+      rotation ahead on the path (the cusp of the synthesis, where v* = 0) -- or, with
+      braking_deceleration > 0, braking at that constant rate to min_speed at the goal and
+      rotation_depth past the locus -- capped so that the heading turns at most
       max_heading_rate along the field (|grad theta . v| on the spirals near the landmark),
-      scaled from 1 to 0 as the trunk's (estimated) yaw
-      is misaligned with theta* by align_full to align_stop (the unicycle turns in place
-      before it walks; the humanoid walking off its feet' direction drifts), 0 once arrived;
+      scaled from 1 to 0 as the trunk's (estimated) yaw is misaligned with theta* by
+      align_full to align_stop (the unicycle turns in place before it walks; the humanoid
+      walking off its feet' direction drifts), 0 once arrived;
       the reference velocity v R(theta0) (s, e) is slew-limited to ``max_acceleration``
       (a reference that jumps every sample, as the noisy estimate makes it do, or reverses at
       once, can drive the walking MPC to a fall), so (s, e) is then the robot-frame unit
