@@ -43,7 +43,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from vbdrake.locomotion.herdt import VelocityTrackingTerm
-from vbdrake.locomotion.sway import minimum_com_path
+from vbdrake.locomotion.sway import minimum_com_path, minimum_com_path_on_footsteps
 from vbdrake.planning.field import build_field_grid
 
 
@@ -197,6 +197,10 @@ def bench_path() -> None:
         sc = load_scenario("planner-field")
         m = run_scenario(sc, d, progress=False, plots=False)
         optimal = m["optimal_length_m"]
+        steps = np.genfromtxt(os.path.join(d, "footsteps.csv"), delimiter=",", names=True,
+                              dtype=None, encoding=None)
+        fs = np.column_stack([steps["x"], steps["y"], steps["yaw"], steps["t_land"],
+                              steps["t_lift"]]).astype(float)
         v = sc.planner.nominal_speed
         window = round(2 * sc.walking.step_period / 0.005)
         stop = round(optimal / v + sc.walking.initial_double_support, 1)
@@ -222,6 +226,11 @@ def bench_path() -> None:
           f"LIPM, the ZMP in its support,\nperiodic straight walk at {v} m/s): "
           f"{bound.ratio:.3f} x the line (sway {bound.sway_peak_to_peak * 100:.1f} cm peak to "
           f"peak); stepping in place: {in_place:.4f} m per step")
+    least, _ = minimum_com_path_on_footsteps(sc.walking, fs, sc.initial_com,
+                                             float(np.nanmax(fs[:, 3])) + 2.0)
+    print(f"least raw CoM path on planner-field's own footsteps "
+          f"(sway.minimum_com_path_on_footsteps): {least:.3f} m = {least / optimal:.3f} x "
+          f"optimal; the run's: {m['com_path_length_raw_m'] / least:.3f} x that")
 
 
 SWAY_GAITS = [  # (lateral ZMP margin m, nominal speed m/s, braking deceleration m/s^2)

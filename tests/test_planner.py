@@ -560,6 +560,21 @@ def test_planner_field_gait_averaged_com_path_is_within_ten_percent_of_the_optim
         float(np.sum(np.hypot(*np.diff(xy, axis=0).T))), rel=1e-6)
 
 
+def test_no_com_motion_on_planner_field_footsteps_is_within_ten_percent(field_run):
+    # the shortest CoM path that keeps the ZMP in the supports of the footsteps the run
+    # placed (sway.minimum_com_path_on_footsteps), whatever the controller: the raw target
+    # of 1.10 x the optimal length is out of reach for this footstep plan, and the MPC's own
+    # CoM, which keeps its ZMP in the same supports, is not shorter than it
+    from vbdrake.locomotion.sway import minimum_com_path_on_footsteps
+
+    m, _, steps, _ = field_run
+    fs = np.column_stack([steps["x"], steps["y"], steps["yaw"], steps["t_land"], steps["t_lift"]])
+    t_end = float(np.nanmax(fs[:, 3])) + 2.0
+    least, _ = minimum_com_path_on_footsteps(WalkingParameters(), fs, START, t_end)
+    assert least > 1.10 * m["optimal_length_m"]
+    assert m["com_path_length_raw_m"] >= least
+
+
 def test_planner_obstacles_reaches_the_goal_without_entering_an_obstacle(obstacles_run):
     m, traj, steps, _ = obstacles_run
     assert not m["fell"] and m["reached_goal"]

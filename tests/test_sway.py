@@ -14,11 +14,13 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from vbdrake.locomotion.sway import minimum_com_path, narrowest_stance
+from vbdrake.locomotion.sway import (minimum_com_path, minimum_com_path_on_footsteps,
+                                     narrowest_stance)
 from vbdrake.parameters import FootGeometry, WalkingParameters
 from vbdrake.planning.experiment import polyline_length
 from vbdrake.scenarios import load_scenario, run_scenario
-from vbdrake.viz.plots import read_trajectory
+from vbdrake.locomotion.support import convex_hull, signed_distance_to_polygon, sole_polygon
+from vbdrake.viz.plots import read_footsteps, read_trajectory
 
 P = WalkingParameters()
 
@@ -65,10 +67,16 @@ def test_less_room_for_the_zmp_or_a_slower_walk_means_a_longer_path():
     assert minimum_com_path(P, 1e-3).path_per_stride > 2 * 0.9 * minimum_com_path(P, 0.2).sway_peak_to_peak
 
 
-def test_the_walking_mpc_is_not_shorter_than_the_bound(tmp_path):
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    d = tmp_path_factory.mktemp("walk")
     sc = load_scenario("walk-forward", ["duration=12", "stop_time=12"])
-    run_scenario(sc, tmp_path, progress=False, plots=False)
-    tr = read_trajectory(tmp_path / "trajectory.csv")
+    run_scenario(sc, d, progress=False, plots=False)
+    return read_trajectory(d / "trajectory.csv"), read_footsteps(d / "footsteps.csv")
+
+
+def test_the_walking_mpc_is_not_shorter_than_the_bound(walk):
+    tr, _ = walk
     t = np.asarray(tr["t"])
     # four whole strides of steady walking, from a lift-off of the gait's clock
     t0 = P.initial_double_support + 3 * P.step_period
@@ -80,3 +88,27 @@ def test_the_walking_mpc_is_not_shorter_than_the_bound(tmp_path):
     assert speed == pytest.approx(0.2, rel=0.05)
     bound = minimum_com_path(P, speed)
     assert raw / progress >= bound.ratio
+
+
+def test_on_a_runs_footsteps_the_least_path_keeps_the_zmp_in_their_supports(walk):
+    tr, steps = walk
+    fs = np.column_stack([steps["x"], steps["y"], steps["yaw"], steps["t_land"], steps["t_lift"]])
+    c0 = [tr["com_x"][0], tr["com_y"][0]]
+    dt, t_end = 0.01, 8.0
+    least, com = minimum_com_path_on_footsteps(P, fs, c0, t_end, dt)
+    assert com.shape == (round(t_end / dt) + 1, 2)
+    np.testing.assert_allclose(com[0], c0)
+    assert least == pytest.approx(polyline_length(com))
+    ext = np.vstack([com[0], com, com[-1]])  # at rest at both ends
+    zmp = com - (ext[2:] - 2 * ext[1:-1] + ext[:-2]) / dt ** 2 / (P.gravity / P.com_height)
+    shrunk = FootGeometry(length=P.foot.length - 2 * P.zmp_margin_x,
+                          width=P.foot.width - 2 * P.zmp_margin_y)
+    for k, z in enumerate(zmp):
+        t = k * dt
+        down = [f for f in fs if f[3] <= t + 1e-9 and not f[4] <= t + 1e-9]
+        hull = convex_hull(np.vstack([sole_polygon(f[0], f[1], f[2], shrunk) for f in down]))
+        assert signed_distance_to_polygon(z, hull) >= -1e-8, (t, z)
+    # the MPC walked the same footsteps with its ZMP in the same supports: not shorter
+    t = np.asarray(tr["t"])
+    sel = t <= t_end + 1e-9
+    assert polyline_length(np.column_stack([tr["com_x"], tr["com_y"]])[sel]) >= least

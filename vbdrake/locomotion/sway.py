@@ -18,6 +18,10 @@ controller with that gait and those footsteps can have a shorter CoM path: it is
 on what a planner's raw CoM path can be against the length of the path it follows (the
 thesis's eq. 3.14 MPC tracks a velocity, it does not minimize the path, so it is above it).
 The step positions are fixed to the periodic pattern; wider stances only sway more.
+
+:func:`minimum_com_path_on_footsteps` solves the same program on a run's own footsteps
+(positions, yaws, landing and lift-off times), from rest to rest: the least CoM path those
+footsteps allow, to set a run's raw CoM path against.
 """
 
 from __future__ import annotations
@@ -121,3 +125,89 @@ def minimum_com_path(params: WalkingParameters, speed: float, dt: float = 0.01,
     path = float(np.sum(np.hypot(*np.diff(np.vstack([com, com[0] + shift]), axis=0).T)))
     return SwayBound(speed, 2 * L, path, path / (2 * L), float(np.ptp(com[:, 1])),
                      np.arange(N) * dt, com, zmp)
+
+
+def _support_rows(foot, hx: float, hy: float):
+    """(R^T rows, centre) of a foot (x, y, yaw): R^T (z - f) in [-hx, hx] x [-hy, hy]."""
+    c, s_ = math.cos(foot[2]), math.sin(foot[2])
+    return np.array([[c, s_], [-s_, c]]), np.array([foot[0], foot[1]])
+
+
+def minimum_com_path_on_footsteps(params: WalkingParameters, footsteps, com0, t_end: float,
+                                  dt: float = 0.01) -> tuple[float, np.ndarray]:
+    """The least CoM path from rest at ``com0`` over [0, t_end] for given footsteps, each
+    (x, y, yaw, t_land, t_lift) with t_lift NaN for a foot that stays: the ZMP inside the
+    shrunk sole of the one foot down, or the hull of both; at rest at both ends. Returns
+    (path length, CoM samples (N + 1, 2)). The same program as :func:`minimum_com_path`,
+    not periodic: what a run's own footsteps allow its CoM, whatever the controller."""
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+    steps = np.asarray(footsteps, float).reshape(-1, 5)
+    N = int(round(t_end / dt))
+    hx = 0.5 * params.foot.length - params.zmp_margin_x
+    hy = 0.5 * params.foot.width - params.zmp_margin_y
+    box = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    k2 = 1.0 / ((params.gravity / params.com_height) * dt ** 2)
+    prog = MathematicalProgram()
+    cv = prog.NewContinuousVariables(N, 2, "c")  # c_1 .. c_N; c_0 = com0, at rest
+    s = prog.NewContinuousVariables(N, "s")
+    c0 = np.asarray(com0, float)
+
+    def terms(k):
+        """z_k = sum_j w_j c_{k+j-1} + const: the variables, their weights, the constant."""
+        idx = [k - 1, k, min(k + 1, N)]  # c_-1 = c_0 (rest), c_N+1 = c_N (rest)
+        w = np.array([-k2, 1 + 2 * k2, -k2])
+        vars_, ws, const = [], [], np.zeros(2)
+        for i, wi in zip(idx, w):
+            i = max(i, 0)
+            if i == 0:
+                const = const + wi * c0
+            else:
+                vars_.append(i - 1)
+                ws.append(wi)
+        return vars_, np.array(ws), const
+
+    for k in range(N + 1):
+        t = k * dt
+        down = [f for f in steps if f[3] <= t + 1e-9 and not (f[4] <= t + 1e-9)]
+        if not down:
+            raise ValueError(f"no foot down at t = {t:.3f} s")
+        vars_, ws, const = terms(k)
+        if not vars_:
+            continue
+        x = np.concatenate([cv[vars_, 0], cv[vars_, 1]])
+        if len(down) == 1:
+            Rt, f = _support_rows(down[0], hx, hy)
+            A = np.hstack([np.outer(Rt[:, 0], ws), np.outer(Rt[:, 1], ws)])  # R^T z
+            mid = Rt @ (f - const)
+            prog.AddLinearConstraint(A, mid - [hx, hy], mid + [hx, hy], x)
+        else:
+            verts = []
+            for f in down[-2:]:
+                Rt, p = _support_rows(f, hx, hy)
+                verts.append(box @ Rt + p)  # R box + p (Rt = R^T, so box @ Rt = (R box^T)^T)
+            verts = np.vstack(verts)
+            lam = prog.NewContinuousVariables(len(verts), f"lam{k}")
+            prog.AddBoundingBoxConstraint(0.0, 1.0, lam)
+            prog.AddLinearEqualityConstraint(np.ones((1, len(verts))), [1.0], lam)
+            nv = len(vars_)
+            for d in range(2):
+                A = np.zeros((1, 2 * nv + len(verts)))
+                A[0, d * nv:(d + 1) * nv] = ws
+                A[0, 2 * nv:] = -verts[:, d]
+                prog.AddLinearEqualityConstraint(A, [-const[d]], np.concatenate([x, lam]))
+    for k in range(N):  # (s_k, c_{k+1} - c_k) in the Lorentz cone
+        if k == 0:
+            M = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+            prog.AddLorentzConeConstraint(M, np.r_[0.0, -c0], np.r_[s[0], cv[0]])
+        else:
+            M = np.array([[1.0, 0, 0, 0, 0], [0, 1.0, 0, -1.0, 0], [0, 0, 1.0, 0, -1.0]])
+            prog.AddLorentzConeConstraint(M, np.zeros(3),
+                                          np.r_[s[k], cv[k], cv[k - 1]])
+    prog.AddLinearCost(np.ones(N), 0.0, s)
+    result = ClarabelSolver().Solve(prog)
+    if not result.is_success():
+        raise RuntimeError(f"minimum_com_path_on_footsteps: no solution "
+                           f"({result.get_solution_result()})")
+    com = np.vstack([c0, result.GetSolution(cv)])
+    return float(np.sum(np.hypot(*np.diff(com, axis=0).T))), com
