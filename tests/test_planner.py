@@ -529,6 +529,7 @@ def _bearing_from_columns(traj, landmark=LANDMARK):
 def test_planner_field_reaches_the_goal_keeping_the_landmark_in_view(field_run):
     m, traj, steps, d = field_run
     assert not m["fell"] and m["qp_failures"] == 0
+    assert m["reference_velocity"] is None  # the planner's command drives the generator
     assert m["final_position_error_m"] <= 0.10 and m["reached_goal"]
     err = np.hypot(traj["com_x"][-1] - GOAL[0], traj["com_y"][-1] - GOAL[1])
     assert err == pytest.approx(m["final_position_error_m"], abs=1e-6)

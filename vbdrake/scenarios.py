@@ -229,6 +229,9 @@ class BuiltDiagram:
     after_run: object = None
     initialize: object = None  # initialize(root_context): set the initial state
     systems: dict = dc.field(default_factory=dict)
+    # whether the scenario's reference_velocity source drives the generator (metrics.json's
+    # reference_velocity is null when another system -- a servo, the planner -- does)
+    reference_connected: bool = True
 
 
 ReducedDiagram = BuiltDiagram  # the reduced diagram's name in the tutorial and older code
@@ -317,7 +320,8 @@ def build_reduced_diagram(scenario: Scenario, meshcat=None, generator=None,
                                plant.GetOutputPort("zmp"), gen, ref.get_output_port(),
                                push.get_output_port())
     built = BuiltDiagram(None, gen, plant, loggers,
-                         systems={"reference_velocity": ref, "push": push, "builder": builder})
+                         systems={"reference_velocity": ref, "push": push, "builder": builder},
+                         reference_connected=connect_reference)
     if customize is not None:
         customize(builder, built)
     if meshcat is not None:
@@ -420,7 +424,8 @@ def mean_velocity(table, t0: float, t1: float) -> list[float]:
     return [float(np.mean(c * vx + s * vy)), float(np.mean(-s * vx + c * vy)), float(wz)]
 
 
-def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool) -> dict:
+def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
+                    reference_connected: bool = True) -> dict:
     from vbdrake.locomotion.support import trajectory_zmp_margins
 
     p = scenario.walking
@@ -437,7 +442,8 @@ def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool) ->
         "com_height_m": p.com_height,
         "mean_velocity": mean_velocity(table, t0, t1),
         "mean_velocity_window_s": [t0, t1],
-        "reference_velocity": [float(v) for v in scenario.command_schedule()[0][1]],
+        "reference_velocity": ([float(v) for v in scenario.command_schedule()[0][1]]
+                               if reference_connected else None),
         "zmp_margin_min_m": float(np.nanmin(margins)) if np.any(np.isfinite(margins)) else math.nan,
         "mpc_solve_ms": {"median": float(np.median(solve)), "p95": float(np.percentile(solve, 95)),
                          "max": float(np.max(solve))},
@@ -545,7 +551,8 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
     st = rd.generator.generator_state(gen_ctx)
     write_csv(out / "trajectory.csv", table, columns)
     write_footsteps(out / "footsteps.csv", st.placed)
-    metrics = compute_metrics(scenario, table, st, wall, "fell" in state_holder)
+    metrics = compute_metrics(scenario, table, st, wall, "fell" in state_holder,
+                              rd.reference_connected)
     metrics["rtf"] = metrics["sim_time_s"] / wall if wall > 0 else math.nan
     if rd.extra_metrics is not None:
         extra = rd.extra_metrics(table, context)

@@ -28,8 +28,9 @@ planning_margin), ``in_place_rotations`` (landings after which the stance -- the
 and mean yaw of both feet -- turned more than 0.2 rad while translating less than 0.05 m),
 ``max_abs_bearing_rad``, ``max_yaw_rate_rad_s`` (trunk), ``arrival_time_s``,
 ``time_lateral_s``, ``time_backward_s``, ``min_obstacle_clearance_m`` (CoM and feet centres
-to the obstacle disks, negative inside), the sub-goals, the noise and the field build time. ``reference_velocity`` is null: the
-planner's ``command`` (the ``ref_*`` columns) replaces the scenario's constant source.
+to the obstacle disks, negative inside), the sub-goals, the noise and the field build time.
+``reference_velocity`` is null (``BuiltDiagram.reference_connected``): the planner's
+``command`` (the ``ref_*`` columns) replaces the scenario's constant source.
 Plots: ``planner_xy.png`` (Fig. 5.3/5.4/5.7), ``planner_goal_zoom.png`` (Fig. 5.5),
 ``planner_velocities.png`` (Fig. 5.6), ``planner_bearing.png``, ``planner_transition.png``
 (Fig. 5.8, when lateral motion occurred).
@@ -192,6 +193,7 @@ def build(scenario, meshcat=None):
         builder.Disconnect(built.systems["reference_velocity"].get_output_port(),
                            gen.get_reference_velocity_input_port())
         builder.Connect(vf.GetOutputPort("command"), gen.get_reference_velocity_input_port())
+        built.reference_connected = False
         dt = scenario.control_period
         for name in ("vector_field", "localization", "status", "command"):
             logs[name] = LogVectorOutput(vf.GetOutputPort(name), builder, dt)
@@ -260,7 +262,6 @@ def _extra_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
     feet = np.array([[f.x, f.y] for f in st.placed])
     clearance = obstacle_clearance(np.vstack([xy, feet]), cfg.obstacles)
     return {
-        "reference_velocity": None,  # the planner's command replaced the scenario's source
         "phi_max_rad": cfg.phi_max,
         "reach_tolerance_m": REACH_TOLERANCE,
         "reached_goal": bool(err <= REACH_TOLERANCE),

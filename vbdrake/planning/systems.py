@@ -183,7 +183,8 @@ class PlannerVectorField(LeafSystem):
                 elif step == 2:  # forward -> backward: turn once clearly past the locus
                     sample = field.lookup(px, py, prefer_mode, cfg.rotation_depth)
             past = 0.0  # m the estimate is past the forward mode's nodes (held by hysteresis)
-            if prefer_mode in MODE_RANK and sample.node != field.node(px, py):
+            if (cfg.braking_deceleration > 0 and prefer_mode in MODE_RANK
+                    and sample.node != field.node(px, py)):
                 past = math.hypot(px - field.x[sample.node[1]], py - field.y[sample.node[0]])
             theta0, gx, gy = sample.theta0, sample.dtheta_dx, sample.dtheta_dy
             sign, lateral, region = sample.speed_sign, sample.lateral, sample.region
