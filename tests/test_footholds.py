@@ -139,9 +139,9 @@ def walk_over(grid, seconds=12.0, v=0.2):
     st = initial_state(p)
     T = p.sampling_period
     for k in range(int(round(seconds / T))):
-        planner.update(grid, st.planned)
-        mpc_tick(st, mpc, k * T, [v, 0.0, 0.0], None, None, {"footholds": planner},
-                 terrain=planner)
+        tick = planner.for_tick(grid, st.planned)
+        mpc_tick(st, mpc, k * T, [v, 0.0, 0.0], None, None, {"footholds": tick},
+                 terrain=tick)
     return st, p, planner
 
 

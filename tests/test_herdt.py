@@ -174,9 +174,9 @@ def test_footstep_velocity_term_is_zero_on_footsteps_at_the_reference_and_exact(
     term = FootstepVelocityTerm(2.0)
     inner = mpc.position_qp.update
 
-    def update(pb):
+    def update(pb, inactive=frozenset()):
         captured.append(pb)
-        return inner(pb)
+        return inner(pb, inactive)
 
     mpc.position_qp.update = update
     for k in range(25):

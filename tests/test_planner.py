@@ -36,7 +36,8 @@ from vbdrake.planning.roadmap import (
     trace_optimal_path,
 )
 from vbdrake.planning.synthesis import Region, rotation_locus, shortest_path, synthesis_at, wrap_angle
-from vbdrake.planning.systems import PlannerVectorField, planner_position_terms, planner_yaw_terms
+from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.planning.systems import PlannerVectorField, VectorFieldPiece
 from vbdrake.planning.terms import VectorFieldTerm, VisibilityConstraint
 from vbdrake.scenarios import load_scenario, run_scenario
 from vbdrake.viz.plots import read_footsteps, read_trajectory
@@ -164,16 +165,22 @@ def test_holonomic_band_faces_the_landmark_and_walks_round_it_towards_the_goal()
 # ---------------------------------------------------------------------------------------------
 # The vector-field term (eq. 5.1) and the visibility limit (§5.2.3)
 # ---------------------------------------------------------------------------------------------
+def _field_mpc(p, cfg):
+    """The MPC of a generator with the vector-field piece, and that piece's yaw-QP weights
+    (the data its tick gives)."""
+    piece = VectorFieldPiece(cfg)
+    return WalkingPatternGenerator(p, pieces=[piece]).mpc, piece.yaw_weights()
+
+
 def _problem(vf, yaw=0.3, seed=0):
     """A real horizon problem of the generator, walking, with the field inputs ``vf``."""
     p = WalkingParameters()
     cfg = PlannerConfig()
-    mpc = HerdtMpc(p, planner_position_terms(p, cfg), None, planner_yaw_terms(p, cfg),
-                   [YawLimitConstraint()])
+    mpc, weights = _field_mpc(p, cfg)
     st = initial_state(p, (0.4, -0.2), yaw)
     for k in range(12):  # walk into single support
         sol = mpc_tick(st, mpc, k * p.sampling_period, [0.2, 0.0, 0.0], None, None,
-                       {"vector_field": vf})
+                       {"vector_field": vf}, weights=weights)
     return mpc, sol.problem
 
 
@@ -242,8 +249,7 @@ def test_visibility_constraint_keeps_the_landmark_in_view_against_the_heading_ta
     """The heading target asks for a bearing of 0.8 rad; the yaw QP holds it at the limit."""
     p = WalkingParameters()
     cfg = PlannerConfig()
-    mpc = HerdtMpc(p, planner_position_terms(p, cfg), None, planner_yaw_terms(p, cfg),
-                   [YawLimitConstraint(), VisibilityConstraint()])
+    mpc, weights = _field_mpc(p, cfg)  # its yaw QP has the visibility constraint
     O = np.array([2.0, 0.0])
     st = initial_state(p, (0.0, 0.0), 0.0)
     limit = 0.45
@@ -254,7 +260,8 @@ def test_visibility_constraint_keeps_the_landmark_in_view_against_the_heading_ta
                              "bearing_now": 0.0}}
     worst = 0.0
     for k in range(30):
-        sol = mpc_tick(st, mpc, k * p.sampling_period, [0.2, 0.0, 0.0], None, 0.8, extras)
+        sol = mpc_tick(st, mpc, k * p.sampling_period, [0.2, 0.0, 0.0], None,
+                       np.full(p.horizon, 0.8), extras, weights=weights)
         assert sol.success
         trunk = sol.problem.trunk_yaw
         los = np.arctan2(O[1] - pred[:, 1], O[0] - pred[:, 0])
@@ -266,13 +273,12 @@ def test_visibility_constraint_keeps_the_landmark_in_view_against_the_heading_ta
 def test_heading_lead_keeps_a_circular_field_on_its_circle():
     """On theta*(x, y) = polar angle + pi/2 (circles about O, a neutral flow) the humanoid
     walking 0.2 m/s with the heading targets one second ahead keeps its radius; without the
-    lead its feet lag the turn and it spirals out (the design note of PlannerWalkingGenerator)."""
+    lead its feet lag the turn and it spirals out (the design note of VectorFieldPiece)."""
 
     def walk(lead):
         p = WalkingParameters()
         cfg = PlannerConfig()
-        mpc = HerdtMpc(p, planner_position_terms(p, cfg), None, planner_yaw_terms(p, cfg),
-                       [YawLimitConstraint()])
+        mpc, weights = _field_mpc(p, cfg)
         R0 = 1.2
         pos, vel = np.array([R0, 0.0]), np.zeros(2)
         st = initial_state(p, pos, math.pi / 2)
@@ -286,7 +292,8 @@ def test_heading_lead_keeps_a_circular_field_on_its_circle():
             targets = th_u + g @ vref * (lead + T * np.arange(1, p.horizon + 1))
             extras = {"vector_field": {"theta0": th, "grad": g, "unit": np.array([1.0, 0.0]),
                                        "speed": 0.2}}
-            mpc_tick(st, mpc, k * T, [0.2, 0.0, g @ vref], (pos, vel), targets, extras)
+            mpc_tick(st, mpc, k * T, [0.2, 0.0, g @ vref], (pos, vel), targets, extras,
+                     weights=weights)
             for i in range(20):
                 ref = evaluate(st, p, k * T + i * dt)
                 pos, vel = lipm_step(pos, vel, ref.zmp, np.zeros(2), p.omega, dt)

@@ -273,7 +273,7 @@ def test_tightened_zmp_constraint_is_the_support_polygon_shrunk_after_the_first_
             assert np.all(ok_rows[sample == i]) == (inside[i] > 0), i
             agree += 1
     assert agree > 1000
-    tight.relaxed = True
+    pb.flags = {"relaxed": True}  # the MPC's second pass of an infeasible tick
     A2, _, hi2 = tight.matrices(pb)
     A0, _, hi0 = ZmpSupportConstraint().matrices(pb)
     np.testing.assert_array_equal(A2, A0)
@@ -313,9 +313,9 @@ def test_stop_terms_see_the_final_stance():
     pb.extras = {"features": {"s": s, "Z": Z, "com": np.zeros(2), "yaw": 0.0, "visible": True}}
     s_star = s.reshape(-1) + 0.01
     term = VisualFeatureTerm(0.3, CAM, s_star)
-    term.stopping, term.stop_gain = True, 4.0
+    term.stop_gain = 4.0
     rest = FinalStanceRestTerm(2.0)
-    rest.stopping = True
+    pb.flags = {"stopping": True}
     A, B, C = feature_prediction_map(s, Z, np.zeros(2), 0.0, yaws, CAM, p.com_height)
     rng = np.random.default_rng(3)
     for _ in range(5):
@@ -331,6 +331,6 @@ def test_stop_terms_see_the_final_stance():
         Q, b, c = rest.matrices(pb)
         assert 0.5 * x @ Q @ x + b @ x + c == pytest.approx(
             0.5 * 2.0 * float(np.sum(vx[q] ** 2 + vy[q] ** 2)), rel=1e-9)
-    rest.stopping = term.stopping = False  # not stopping: the whole horizon, no rest term
+    pb.flags = {"stopping": False}  # not stopping: the whole horizon, no rest term
     Q, b, c = rest.matrices(pb)
     assert not np.any(Q) and c == 0.0

@@ -16,6 +16,7 @@ reachability polygon, instead of the footstep being moved after the fact); the s
 """
 
 import dataclasses as dc
+import copy
 import math
 
 import numpy as np
@@ -290,9 +291,14 @@ class FootholdPlanner:
         self.rows: list[FootholdRow] = []
         self.landings: list[dict] = []  # every landing height decided: for the metrics
 
-    def update(self, grid: HeightGrid | None, planned) -> None:
-        self.grid = grid
-        self.references = {round(f.t_land, 6): (f.x, f.y, f.yaw) for f in planned}
+    def for_tick(self, grid: HeightGrid | None, planned) -> "FootholdPlanner":
+        """The planner of one tick: this one's settings with the tick's map and the previous
+        plan's footsteps (a new object; this one is left as it is)."""
+        tick = copy.copy(self)
+        tick.grid = grid
+        tick.references = {round(f.t_land, 6): (f.x, f.y, f.yaw) for f in planned}
+        tick.rows, tick.landings = [], []
+        return tick
 
     # -- the constraint set's rows -------------------------------------------------------
     def constraint_rows(self, pb) -> list[FootholdRow]:

@@ -162,7 +162,12 @@ class GeneratorState:
     qp_failures: int = 0
     solve_ms: list = dc.field(default_factory=list)
     last_status: str = ""
-    user: dict = dc.field(default_factory=dict)  # memory of subclasses (e.g. converged)
+    # What the generator's pieces remember (piece name -> its memory: the servo's Theta^0 and
+    # convergence, ...), and since when each piece is active (name -> t, None while off).
+    memory: dict = dc.field(default_factory=dict)
+    active_since: dict = dc.field(default_factory=dict)
+    relaxed_ticks: list = dc.field(default_factory=list)  # ticks solved without the soft sets
+    last_weights: dict = dc.field(default_factory=dict)  # the pieces' term weights of the last tick
     heights: dict = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})  # ground z
     tilts: dict = dc.field(default_factory=lambda: {"left": (0.0, 0.0), "right": (0.0, 0.0)})
     # The support height the CoM height is relative to (thesis ch. 6: the cart-table model
@@ -210,7 +215,8 @@ def _integrate_jerk(state, jerk, dt: float) -> np.ndarray:
 
 def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, measured=None,
              yaw_target=None, extras=None, walk: bool | None = None,
-             lateral_hint: float | None = None, terrain=None) -> MpcSolution | None:
+             lateral_hint: float | None = None, terrain=None, weights=None, flags=None,
+             inactive=frozenset()) -> MpcSolution | None:
     """Advance the generator to the sample time t and solve the MPC from there.
 
     ``walk``: walk (True) or stop in double support (False); None (the default) walks while
@@ -284,8 +290,11 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
                              tilt_land=st.tilts[side])
 
     horizon = st.schedule.horizon(t, mpc.n_footsteps)
-    sol = mpc.solve(t, cx, cy, th, st.feet, horizon, ref, yaw_target, extras)
+    sol = mpc.solve(t, cx, cy, th, st.feet, horizon, ref, yaw_target, extras, weights, flags,
+                    inactive)
     st.solves += 1
+    if sol.relaxed:
+        st.relaxed_ticks.append(float(t))
     st.solve_ms.append(sol.solve_ms)
     st.last_status = sol.status
     if sol.success:

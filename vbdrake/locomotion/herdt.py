@@ -79,6 +79,11 @@ class HorizonProblem:
     trunk_yaw: np.ndarray  # (N,) predicted trunk yaw at samples 1..N (from the yaw QP)
     landing_yaws: np.ndarray  # (m,) yaw of each future footstep (from the yaw QP)
     extras: dict = dc.field(default_factory=dict)  # inputs of plug-in terms (features...)
+    # Per-tick data of the pieces (WalkingPatternGenerator): term weights by term name (a
+    # term without an entry uses its constructor weight) and named flags (``stopping``,
+    # ``standing``, ``relaxed``) that switch a term's or a constraint set's variant.
+    weights: dict = dc.field(default_factory=dict)
+    flags: dict = dc.field(default_factory=dict)
 
     # Filled by prepare():
     m: int = 2
@@ -153,6 +158,12 @@ class HorizonProblem:
         return Mx, pm.Sz @ self.c_hat_x, My, pm.Sz @ self.c_hat_y  # eq. 3.12
 
 
+def weight_of(term, pb) -> float:
+    """The weight of ``term`` in this tick's problem: the pieces' per-tick weight by the
+    term's name, or the term's own (constructor) weight."""
+    return float(pb.weights.get(term.name, term.weight))
+
+
 def residual_term(weight: float, M: np.ndarray, r: np.ndarray):
     """(Q, b, c) of (weight / 2) ||M x + r||^2."""
     return weight * (M.T @ M), weight * (M.T @ r), 0.5 * weight * float(r @ r)
@@ -196,7 +207,7 @@ class VelocityTrackingTerm:
 
     def matrices(self, pb: HorizonProblem):
         # (beta/2)||Uv j + Sv c_hat - v_ref||^2 per axis: Q is constant, only b and c move.
-        pm, w = pb.pm, self.weight
+        pm, w = pb.pm, weight_of(self, pb)
         if getattr(self, "_key", None) != (pb.n, w):  # the weight may change between ticks
             Q = np.zeros((pb.n, pb.n))
             UtU = w * (pm.Uv.T @ pm.Uv)
@@ -240,7 +251,8 @@ class FootstepVelocityTerm:
 
     def matrices(self, pb: HorizonProblem):
         landings = pb.schedule.landings
-        if self.weight == 0.0 or not landings:
+        w = weight_of(self, pb)
+        if w == 0.0 or not landings:
             return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
         p = pb.params
         inv = 1.0 / (2.0 * (p.single_support + p.double_support))
@@ -259,7 +271,7 @@ class FootstepVelocityTerm:
                 else:
                     M[row, sl.start + prev] = -inv
             last[landing.side] = j
-        return residual_term(self.weight, M, r)
+        return residual_term(w, M, r)
 
 
 class ZmpCentringTerm:
@@ -272,7 +284,7 @@ class ZmpCentringTerm:
 
     def matrices(self, pb: HorizonProblem):
         # Residual per axis: [Uz, -V] (j, F) + (Sz c_hat - zref_const); Q depends on V only.
-        pm, w = pb.pm, self.weight
+        pm, w = pb.pm, weight_of(self, pb)
         key = (pb.n, pb.V.tobytes(), w)  # the weight may change between ticks
         if getattr(self, "_key", None) != key:
             Mb = np.hstack([pm.Uz, -pb.V])  # (N, N + m) on (jerks, footsteps) of one axis
@@ -422,8 +434,8 @@ class ComVelocityLimit:
     maximal velocities, ch. 4.5: a servo term alone does not bound the walking speed).
 
     ``soft``: a limit of the task, below the ZMP and reachability constraints of balance:
-    :class:`TightenedHerdtMpc` solves a tick that is infeasible with it once more without it
-    (``relaxed``). An instantaneous velocity bound cannot always be kept: in single support
+    :class:`HerdtMpc` (with ``relax_soft``) solves a tick that is infeasible with it once more
+    without it (the problem's ``relaxed`` flag). An instantaneous velocity bound cannot always be kept: in single support
     the ZMP, confined to the stance sole, has almost no authority over the CoM velocity at
     the coming exchange of support, so a plan that rides the bound there is infeasible at
     the next tick once the measured state is a few mm/s off it (vs-coupled, 5.9 s: the
@@ -436,10 +448,9 @@ class ComVelocityLimit:
                  soft: bool = False):
         self.vx_max, self.vy_max, self.first = vx_max, vy_max, first
         self.soft = soft
-        self.relaxed = False
 
     def matrices(self, pb: HorizonProblem):
-        if self.relaxed:
+        if self.soft and pb.flags.get("relaxed", False):
             return np.zeros((0, pb.n)), np.zeros(0), np.zeros(0)
         Mx, rx, My, ry = pb.com_velocity_map()
         c, s = np.cos(pb.trunk_yaw), np.sin(pb.trunk_yaw)
@@ -532,12 +543,12 @@ class TightenedZmpSupportConstraint:
 
     def __init__(self, delta: float = 0.01, first: int = 1, ramp: int = 1):
         self.delta, self.first, self.ramp = delta, first, max(1, int(ramp))
-        self.relaxed = False  # True: no tightening (the plain ZmpSupportConstraint)
         self._base = ZmpSupportConstraint()
 
-    def sample_tightening(self, N: int) -> np.ndarray:
-        """The extra margin at each sample 1..N (m)."""
-        if self.relaxed:
+    def sample_tightening(self, N: int, relaxed: bool = False) -> np.ndarray:
+        """The extra margin at each sample 1..N (m); none when ``relaxed`` (the problem's
+        ``relaxed`` flag: the MPC's second solve of an infeasible tick)."""
+        if relaxed:
             return np.zeros(N)
         i = np.arange(N)
         return self.delta * np.clip((i + 1 - self.first) / self.ramp, 0.0, 1.0)
@@ -552,7 +563,7 @@ class TightenedZmpSupportConstraint:
 
     def matrices(self, pb: HorizonProblem):
         p = pb.params
-        extra = self.sample_tightening(pb.N)
+        extra = self.sample_tightening(pb.N, pb.flags.get("relaxed", False))
         As, ubs = [], []
         for d in np.unique(extra):
             q = pb if d == 0.0 else dc.replace(pb, params=dc.replace(
@@ -575,9 +586,11 @@ class YawProblem:
     schedule: HorizonSchedule
     feet: dict
     yaw_rate_reference: float
-    yaw_target: float | None = None  # eq. 4.17's Theta^0 when tracking an angle
+    yaw_target: np.ndarray | None = None  # (N,) eq. 4.17's Theta^0 per sample, or None
     m: int = 2
     extras: dict = dc.field(default_factory=dict)  # inputs of plug-in terms
+    weights: dict = dc.field(default_factory=dict)  # per-tick term weights (HorizonProblem)
+    flags: dict = dc.field(default_factory=dict)
 
     @property
     def N(self):
@@ -604,7 +617,7 @@ class YawRateTerm:
         self.weight = weight
 
     def matrices(self, pb: YawProblem):
-        pm, w = pb.pm, self.weight
+        pm, w = pb.pm, weight_of(self, pb)
         if getattr(self, "_key", None) != (pb.n, w):
             self._Q = np.zeros((pb.n, pb.n))
             self._Q[:pb.N, :pb.N] = w * (pm.Uv.T @ pm.Uv)
@@ -628,7 +641,7 @@ class YawAngleTerm:
             return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
         M = np.zeros((pb.N, pb.n)); M[:, :pb.N] = pb.pm.Up
         r = pb.pm.Sp @ pb.theta_hat - pb.yaw_target
-        return residual_term(self.weight, M, r)
+        return residual_term(weight_of(self, pb), M, r)
 
 
 class YawJerkTerm:
@@ -723,6 +736,7 @@ class MpcSolution:
     qp_ms: float  # the solvers alone
     problem: HorizonProblem | None = None
     x: np.ndarray | None = None
+    relaxed: bool = False  # solved by the second pass, without the soft constraint sets
 
 
 def default_position_terms(p: WalkingParameters):
@@ -738,13 +752,30 @@ def default_yaw_terms(p: WalkingParameters):
             FootYawTerm(p.foot_yaw_weight)]
 
 
+def is_soft(cset) -> bool:
+    """A constraint set the second pass of an infeasible tick drops or relaxes: the ZMP
+    tightening (:class:`TightenedZmpSupportConstraint`) and sets marked ``soft`` (a
+    :class:`ComVelocityLimit` of the task)."""
+    return isinstance(cset, TightenedZmpSupportConstraint) or getattr(cset, "soft", False)
+
+
 class HerdtMpc:
-    """The pattern generator's QPs; one instance per generator, programs built once."""
+    """The pattern generator's QPs; one instance per generator, programs built once.
+
+    ``relax_soft``: a tick whose position QP is infeasible is solved once more with the
+    problem's ``relaxed`` flag, under which the soft constraint sets (:func:`is_soft`) give
+    way: the ZMP tightening is the room a plan leaves for the next tick's state to be off it;
+    when the state is already beyond what it allows (a push), the plan may use the whole
+    sole. Such a tick has ``MpcSolution.relaxed``; a tick infeasible both ways is a QP failure.
+
+    The instance is the generator's workspace (the programs and their bindings, matrices
+    memoized on their inputs), not its state: a solve depends on its arguments only.
+    """
 
     n_footsteps = 2
 
     def __init__(self, params: WalkingParameters, position_terms=None, constraint_sets=None,
-                 yaw_terms=None, yaw_constraint_sets=None):
+                 yaw_terms=None, yaw_constraint_sets=None, relax_soft: bool = False):
         params.validate()
         self.params = params
         self.pm = prediction_matrices(params.sampling_period, params.horizon,
@@ -760,18 +791,40 @@ class HerdtMpc:
             N + m, yaw_terms if yaw_terms is not None else default_yaw_terms(params),
             yaw_constraint_sets if yaw_constraint_sets is not None else [YawLimitConstraint()],
             solver=params.solver, name="yaw")
+        self.relax_soft = bool(relax_soft) and any(
+            is_soft(c) for c in self.position_qp.constraint_sets)
 
     def solve(self, t_k: float, c_hat_x, c_hat_y, theta_hat, feet: dict,
               schedule: HorizonSchedule, reference_velocity, yaw_target=None,
-              extras=None) -> MpcSolution:
+              extras=None, weights=None, flags=None, inactive=frozenset()) -> MpcSolution:
+        """Both QPs of one tick. ``weights``, ``flags``: the pieces' per-tick data
+        (:class:`HorizonProblem`); ``inactive``: names of terms and constraint sets switched
+        off this tick (zero cost, no rows)."""
+        flags = dict(flags or {})
+        flags["relaxed"] = False
+        sol = self._solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule, reference_velocity,
+                          yaw_target, extras, weights, flags, inactive)
+        if sol.success or not self.relax_soft:
+            return sol
+        flags["relaxed"] = True
+        relaxed = self._solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule,
+                              reference_velocity, yaw_target, extras, weights, flags, inactive)
+        relaxed.relaxed = relaxed.success
+        relaxed.solve_ms += sol.solve_ms
+        relaxed.qp_ms += sol.qp_ms
+        return relaxed
+
+    def _solve(self, t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule, reference_velocity,
+               yaw_target, extras, weights, flags, inactive) -> MpcSolution:
         t0 = time.perf_counter()
         p, N, m = self.params, self.params.horizon, self.n_footsteps
         ref = np.asarray(reference_velocity, float)
         theta_hat = np.asarray(theta_hat, float)
+        weights = weights or {}
         # 1. Orientation QP.
         ypb = YawProblem(p, self.pm, theta_hat, schedule, feet, float(ref[2]), yaw_target, m,
-                         extras or {})
-        self.yaw_qp.update(ypb)
+                         extras or {}, weights, flags)
+        self.yaw_qp.update(ypb, inactive)
         yres = self.yaw_qp.solve()
         if yres.success:
             yaw_jerk = yres.x[:N]
@@ -783,9 +836,9 @@ class HerdtMpc:
         # 2. Position QP with the yaws fixed.
         pb = HorizonProblem(p, self.pm, t_k, np.asarray(c_hat_x, float),
                             np.asarray(c_hat_y, float), schedule, feet, ref, trunk_yaw,
-                            landing_yaws, extras or {}, m)
+                            landing_yaws, extras or {}, weights, flags, m)
         pb.prepare()
-        self.position_qp.update(pb)
+        self.position_qp.update(pb, inactive)
         res: QpResult = self.position_qp.solve()
         x = res.x
         steps = []
@@ -796,45 +849,3 @@ class HerdtMpc:
         status = res.status if yres.success else f"yaw QP {yres.status}; position QP {res.status}"
         return MpcSolution(ok, status, x[pb.jx].copy(), x[pb.jy].copy(), yaw_jerk.copy(), steps,
                            (time.perf_counter() - t0) * 1e3, res.solve_ms + yres.solve_ms, pb, x)
-
-
-class TightenedHerdtMpc(HerdtMpc):
-    """:class:`HerdtMpc` whose ZMP constraint is a :class:`TightenedZmpSupportConstraint`
-    used as a soft preference over hard bounds: each tick is solved with the tightened
-    polygons, and only if that position QP is infeasible once more with the plain
-    margin-shrunk soles (the bounds every other generator uses). The tightening is the room a
-    plan leaves for the next tick's state to be off it; when the state is already
-    beyond what it allows (a push), the plan may use the whole sole. Constraint sets marked
-    ``soft`` (a :class:`ComVelocityLimit` of the task) are dropped in that second solve too.
-    ``relaxed_ticks`` counts the ticks solved without them; a tick infeasible both ways is a
-    QP failure as before.
-    """
-
-    def __init__(self, params: WalkingParameters, position_terms=None, constraint_sets=None,
-                 yaw_terms=None, yaw_constraint_sets=None):
-        super().__init__(params, position_terms, constraint_sets, yaw_terms, yaw_constraint_sets)
-        self.tightened = [c for c in self.position_qp.constraint_sets
-                          if isinstance(c, TightenedZmpSupportConstraint)
-                          or getattr(c, "soft", False)]
-        self.relaxed_ticks: list[float] = []
-
-    def solve(self, t_k: float, c_hat_x, c_hat_y, theta_hat, feet: dict,
-              schedule: HorizonSchedule, reference_velocity, yaw_target=None,
-              extras=None) -> MpcSolution:
-        for c in self.tightened:
-            c.relaxed = False
-        sol = super().solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule,
-                            reference_velocity, yaw_target, extras)
-        if sol.success or not self.tightened:
-            return sol
-        for c in self.tightened:
-            c.relaxed = True
-        relaxed = super().solve(t_k, c_hat_x, c_hat_y, theta_hat, feet, schedule,
-                                reference_velocity, yaw_target, extras)
-        for c in self.tightened:
-            c.relaxed = False
-        if relaxed.success:
-            self.relaxed_ticks.append(float(t_k))
-        relaxed.solve_ms += sol.solve_ms
-        relaxed.qp_ms += sol.qp_ms
-        return relaxed

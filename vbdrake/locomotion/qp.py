@@ -68,7 +68,14 @@ class PluggableQp:
         self.terms = list(terms)
         self.constraint_sets = list(constraint_sets)
         self.solver = solver
+        for kind, items in (("term", self.terms), ("constraint set", self.constraint_sets)):
+            names = [i.name for i in items]
+            dup = sorted({x for x in names if names.count(x) > 1})
+            if dup:
+                raise ValueError(f"PluggableQp {name!r}: two bindings named {dup[0]!r} "
+                                 f"({kind}s: {', '.join(names)}); each {kind} needs its own name")
         zeros_q, zeros_b = np.zeros((n, n)), np.zeros(n)
+        self._zero_term = (zeros_q, zeros_b, 0.0)
         self._costs = {}
         for term in self.terms:
             binding = self.prog.AddQuadraticCost(zeros_q, zeros_b, 0.0, self.x, is_convex=True)
@@ -91,7 +98,6 @@ class PluggableQp:
             self._options.SetOption(OsqpSolver().solver_id(), "verbose", 0)
         elif solver != "daqp":
             raise ValueError(f"unknown QP solver {solver!r} (daqp, clarabel or osqp)")
-        self._warm = None
         self._uploaded: set[str] = set()
         self._term_values: dict = {}
         self._dense = None
@@ -99,14 +105,22 @@ class PluggableQp:
     def term(self, name: str):
         return next(t for t in self.terms if t.name == name)
 
-    def update(self, problem) -> None:
+    def update(self, problem, inactive=frozenset()) -> None:
         """Recompute every term and constraint set for this tick and update the bindings.
 
-        The matrices uploaded are also summed here into the dense (H, f, A, lb, ub) that the
+        ``inactive``: names of terms and constraint sets switched off this tick (a piece of
+        the generator that is not active): zero cost, one vacuous row. The matrices uploaded are also summed here into the dense (H, f, A, lb, ub) that the
         DAQP path solves, so they are not read back from the bindings on the hot path;
         :meth:`dense_from_program` reads them back and the tests check that both agree.
         """
         for term in self.terms:
+            if term.name in inactive:
+                if self._term_values.get(term.name) is not self._zero_term:
+                    Q, b, c = self._zero_term
+                    self._costs[term.name].evaluator().UpdateCoefficients(Q, b, c, True)
+                    self._term_values[term.name] = self._zero_term
+                    self._uploaded.discard(term.name)
+                continue
             if getattr(term, "constant", False) and term.name in self._uploaded:
                 continue
             Q, b, c = term.matrices(problem)
@@ -115,7 +129,10 @@ class PluggableQp:
             self._uploaded.add(term.name)
         As, lbs, ubs = [], [], []
         for cset in self.constraint_sets:
-            A, lb, ub = cset.matrices(problem)
+            if cset.name in inactive:
+                A = np.zeros((0, self.n))
+            else:
+                A, lb, ub = cset.matrices(problem)
             if A.shape[0] == 0:  # keep one vacuous row: a binding cannot have none
                 A, lb, ub = np.zeros((1, self.n)), np.array([-np.inf]), np.array([np.inf])
             self._constraints[cset.name].evaluator().UpdateCoefficients(A, lb, ub)
@@ -170,11 +187,9 @@ class PluggableQp:
             x = np.asarray(x, float)
             ok = ok and bool(np.all(np.isfinite(x)))
             return QpResult(x, ok, status, ms, float(fval) + c if ok else float("nan"))
-        result = self._drake_solver.Solve(self.prog, self._warm, self._options)
+        result = self._drake_solver.Solve(self.prog, None, self._options)
         ms = (time.perf_counter() - t0) * 1e3
         x = result.GetSolution(self.x)
         ok = result.is_success() and bool(np.all(np.isfinite(x)))
-        if ok:
-            self._warm = x
         return QpResult(x, ok, str(result.get_solution_result()), ms,
                         float(result.get_optimal_cost()) if ok else float("nan"))

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from vbdrake.locomotion.cart_table import lipm_step
 from vbdrake.locomotion.gait import (
@@ -18,7 +18,23 @@ from vbdrake.locomotion.gait import (
     initial_state,
     mpc_tick,
 )
-from vbdrake.locomotion.herdt import HerdtMpc
+from vbdrake.locomotion.herdt import (
+    FootstepReachabilityConstraint,
+    FootstepRegularizationTerm,
+    HerdtMpc,
+    JerkTerm,
+    YawLimitConstraint,
+    ZmpCentringTerm,
+    ZmpSupportConstraint,
+    default_yaw_terms,
+)
+from vbdrake.locomotion.pieces import (
+    Activation,
+    TickInputs,
+    VelocityPiece,
+    check_slots,
+    merge,
+)
 from vbdrake.parameters import WalkingParameters
 
 PHASE_CODES = {"double": 0.0, "left": 1.0, "right": 2.0}
@@ -73,30 +89,48 @@ class WalkingPatternGenerator(LeafSystem):
     - ``footsteps``: a :class:`~vbdrake.locomotion.gait.FootstepPlan` (placed and planned
       footsteps, and the swing in progress: lift-off, landing time and target).
 
-    Extra objective terms and constraint sets (the visual and vector-field terms) are passed
-    to the underlying :class:`~vbdrake.locomotion.herdt.HerdtMpc`; their inputs come in
-    through ``extras_fn(context) -> dict`` (a system deriving from this one declares the
-    ports it needs and overrides :meth:`mpc_extras`).
+    What a task adds comes in as *pieces* (:mod:`vbdrake.locomotion.pieces`), never as a
+    subclass: ``pieces`` (default ``[VelocityPiece()]``) bring their objective terms and
+    constraint sets into the one MPC, declare their input ports here (``vector_field``,
+    ``features``, ``height_map`` ...), keep their memory in this system's state, and give
+    their weights and inputs each tick. Each piece has an input port ``<name>_active``
+    (1: > 0.5 active; unconnected: always active) so a supervisor can switch it mid-run.
+    Two pieces claiming one slot (the velocity objective, the yaw target, the ZMP-constraint
+    variant, the landing heights) is a ValueError at construction naming both.
+
+    The system's Python members are fixed after construction; everything that changes
+    during a simulation is in the Context (one abstract state, a
+    :class:`~vbdrake.locomotion.gait.GeneratorState`).
     """
 
-    def __init__(self, params: WalkingParameters | None = None, *, initial_com_xy=(0.0, 0.0),
-                 initial_yaw: float = 0.0, closed_loop: bool = True, position_terms=None,
-                 constraint_sets=None, yaw_terms=None, yaw_constraint_sets=None):
+    def __init__(self, params: WalkingParameters | None = None, *, pieces=None,
+                 initial_com_xy=(0.0, 0.0), initial_yaw: float = 0.0, closed_loop: bool = True):
         super().__init__()
         self.params = params if params is not None else WalkingParameters()
         self.params.validate()
         self.closed_loop = closed_loop
-        self.mpc = HerdtMpc(self.params, position_terms, constraint_sets, yaw_terms,
-                            yaw_constraint_sets)
+        self.pieces = tuple(pieces) if pieces is not None else (VelocityPiece(),)
+        self.slot_owners = check_slots(self.pieces)
+        self.mpc = self._build_mpc()
         self._initial = initial_state(self.params, initial_com_xy, initial_yaw)
+        for piece in self.pieces:
+            self._initial.memory[piece.name] = piece.initial_memory()
+            self._initial.active_since[piece.name] = None
 
         self._reference_port = self.DeclareVectorInputPort("reference_velocity", 3)
         self._com_state_port = self.DeclareVectorInputPort("com_state", 9)
+        for piece in self.pieces:
+            piece.declare(self)
+        self._active_ports = {piece.name: self.DeclareVectorInputPort(f"{piece.name}_active", 1)
+                              for piece in self.pieces}
         self._state_index = self.DeclareAbstractState(Value(self._initial))
         T = self.params.sampling_period
         self.DeclarePeriodicUnrestrictedUpdateEvent(T, 0.0, self._update)
 
         deps = {self.all_state_ticket(), self.time_ticket()}
+        self._references_cache = self.DeclareCacheEntry(
+            "references", ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_references),
+            prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("com_reference", 9, self._calc_com, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("zmp_reference", 2, self._calc_zmp, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("trunk_yaw", 3, self._calc_yaw, prerequisites_of_calc=deps)
@@ -114,8 +148,39 @@ class WalkingPatternGenerator(LeafSystem):
         self.DeclareAbstractOutputPort(
             "footsteps", lambda: Value(FootstepPlan([], [])), self._calc_footsteps,
             prerequisites_of_calc={self.all_state_ticket()})
-        self._cache_key = None
-        self._cache_refs = None
+
+    def _build_mpc(self) -> HerdtMpc:
+        """The one MPC with every piece's terms and constraint sets. Order: the jerk, the
+        ``velocity`` owner's first term, ZMP centring, footstep regularization, then the other
+        terms piece by piece; the ``zmp_constraint`` owner's set (default the margin-shrunk
+        soles), reachability, then the pieces' sets. The orientation QP: yaw rate, yaw angle,
+        yaw jerk, foot yaw (their weights the ``yaw_target`` owner's per tick), the yaw limits,
+        then the pieces'."""
+        p = self.params
+        velocity = self.slot_owners.get("velocity")
+        zmp = self.slot_owners.get("zmp_constraint")
+        vterms = velocity.position_terms(p) if velocity is not None else []
+        terms = [JerkTerm(p.jerk_weight), *vterms[:1], ZmpCentringTerm(p.zmp_weight),
+                 FootstepRegularizationTerm(), *vterms[1:]]
+        zsets = zmp.constraint_sets(p) if zmp is not None else []
+        csets = [zsets[0] if zsets else ZmpSupportConstraint(), FootstepReachabilityConstraint(),
+                 *zsets[1:]]
+        yaw_terms = default_yaw_terms(p)
+        yaw_sets = [YawLimitConstraint()]
+        for piece in self.pieces:
+            if piece is not velocity:
+                terms += piece.position_terms(p)
+            if piece is not zmp:
+                csets += piece.constraint_sets(p)
+            yaw_terms += piece.yaw_terms(p)
+            yaw_sets += piece.yaw_constraint_sets(p)
+        self._piece_bindings = {}
+        for piece in self.pieces:  # what to switch off with each piece
+            own = (piece.position_terms(p) + piece.constraint_sets(p) + piece.yaw_terms(p)
+                   + piece.yaw_constraint_sets(p))
+            self._piece_bindings[piece.name] = frozenset(b.name for b in own)
+        return HerdtMpc(p, terms, csets, yaw_terms, yaw_sets,
+                        relax_soft=any(piece.relax_soft for piece in self.pieces))
 
     # -- ports ---------------------------------------------------------------------------
     def get_reference_velocity_input_port(self):
@@ -124,50 +189,73 @@ class WalkingPatternGenerator(LeafSystem):
     def get_com_state_input_port(self):
         return self._com_state_port
 
+    def get_active_input_port(self, piece_name: str):
+        """The ``<piece_name>_active`` input (1: > 0.5 on)."""
+        return self._active_ports[piece_name]
+
+    def piece(self, name: str):
+        """The piece of that name."""
+        for piece in self.pieces:
+            if piece.name == name:
+                return piece
+        raise KeyError(f"no piece named {name!r} (pieces: {', '.join(p.name for p in self.pieces)})")
+
     def generator_state(self, context) -> GeneratorState:
         """The generator's state (read-only view) in a context of this system."""
         return context.get_abstract_state(self._state_index).get_value()
 
-    def mpc_extras(self, context) -> dict:
-        """Inputs of plug-in objective terms; override in systems that add terms."""
-        return {}
-
-    def yaw_target(self, context):
-        """Eq. 4.17's Theta^0 when the yaw QP tracks an angle (None: track the yaw rate)."""
-        return None
-
-    def tick_options(self, context, state: GeneratorState) -> dict:
-        """More keyword arguments of :func:`~vbdrake.locomotion.gait.mpc_tick` for this tick
-        (``walk``, ``lateral_hint``); a subclass may also set its terms' weights here and keep
-        its own memory in ``state.user``."""
-        return {}
+    def piece_memory(self, context, name: str):
+        """What the piece ``name`` remembers, in a context of this system."""
+        return self.generator_state(context).memory[name]
 
     # -- update --------------------------------------------------------------------------
+    def is_active(self, context, piece) -> bool:
+        port = self._active_ports[piece.name]
+        if not port.HasValue(context):
+            return True
+        value = float(port.Eval(context)[0])
+        if value != value:
+            raise ValueError(f"WalkingPatternGenerator: {piece.name}_active is NaN")
+        return value > 0.5
+
     def _update(self, context, state):
         st: GeneratorState = copy.deepcopy(self.generator_state(context))
+        t = context.get_time()
         ref = np.asarray(self._reference_port.Eval(context), float)
         if not np.all(np.isfinite(ref)):
             raise ValueError(f"WalkingPatternGenerator: reference_velocity is not finite: {ref}")
-        measured = None
-        if self.closed_loop and self._com_state_port.HasValue(context):
-            c = np.asarray(self._com_state_port.Eval(context), float)
-            if not np.all(np.isfinite(c)):
-                raise ValueError(f"WalkingPatternGenerator: com_state is not finite: {c}")
-            measured = (c[0:2], c[3:5])  # position and velocity; acceleration from the ZMP
-        mpc_tick(st, self.mpc, context.get_time(), ref, measured,
-                 self.yaw_target(context), self.mpc_extras(context),
-                 **self.tick_options(context, st))
+        measured, com = None, None
+        if self._com_state_port.HasValue(context):
+            com = np.asarray(self._com_state_port.Eval(context), float)
+            if not np.all(np.isfinite(com)):
+                raise ValueError(f"WalkingPatternGenerator: com_state is not finite: {com}")
+            if self.closed_loop:
+                measured = (com[0:2], com[3:5])  # position and velocity; acceleration from the ZMP
+        inputs = TickInputs(t, self.generator_state(context), ref, com)
+        contributions, inactive = {}, set()
+        for piece in self.pieces:
+            if not self.is_active(context, piece):
+                st.active_since[piece.name] = None
+                inactive |= self._piece_bindings[piece.name]
+                continue
+            if st.active_since.get(piece.name) is None:
+                st.active_since[piece.name] = t
+            c = piece.tick(self, context, inputs, st.memory.get(piece.name),
+                           Activation(st.active_since[piece.name]))
+            st.memory[piece.name] = c.memory
+            contributions[piece.name] = c
+        kw = merge(contributions, self.slot_owners, self.params.horizon)
+        st.last_weights = dict(kw["weights"])
+        mpc_tick(st, self.mpc, t, ref, measured, inactive=frozenset(inactive), **kw)
         state.get_mutable_abstract_state(self._state_index).set_value(st)
 
     # -- outputs -------------------------------------------------------------------------
+    def _calc_references(self, context, value) -> None:
+        value.set_value(evaluate(self.generator_state(context), self.params, context.get_time()))
+
     def references(self, context) -> References:
-        st = self.generator_state(context)
-        t = context.get_time()
-        key = (id(st), st.solves, t)
-        if key != self._cache_key:
-            self._cache_refs = evaluate(st, self.params, t)
-            self._cache_key = key
-        return self._cache_refs
+        """Every reference at the context's time (a cache entry of the context)."""
+        return self._references_cache.Eval(context)
 
     def _calc_com(self, context, out: BasicVector):
         out.SetFromVector(self.references(context).com)

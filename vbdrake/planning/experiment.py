@@ -1,7 +1,7 @@
 """The ``planner`` scenario kind (thesis §5.4): the pattern generator driven by the vector field.
 
 :func:`build` is what :mod:`vbdrake.scenarios` calls for ``kind: planner``: the reduced
-diagram (generator and cart-table plant in a loop) with :class:`PlannerWalkingGenerator`,
+diagram (generator and cart-table plant in a loop) with the :class:`VectorFieldPiece`,
 plus a :class:`PlannerVectorField` fed by the plant's ``com_state`` and the generator's
 ``trunk_yaw``, whose ``command`` replaces the scenario's reference-velocity source (it starts
 and stops the gait and gives the yaw QP its rate reference; the ``ref_*`` columns of
@@ -61,7 +61,8 @@ from vbdrake.planning.roadmap import (
     trace_optimal_path,
 )
 from vbdrake.planning.synthesis import shortest_path, wrap_angle
-from vbdrake.planning.systems import PlannerVectorField, PlannerWalkingGenerator
+from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.planning.systems import PlannerVectorField, VectorFieldPiece
 
 REACH_TOLERANCE = 0.1  # m, final CoM to goal for reached_goal
 ROTATION_TURN = 0.2  # rad per step
@@ -177,7 +178,8 @@ def build(scenario, meshcat=None):
         raise ValueError(f"initial_yaw {scenario.initial_yaw} leaves the landmark out of view: "
                          f"bearing {b0:.3f} rad, |bearing| must be <= phi_max {cfg.phi_max}")
     params = scenario.walking
-    gen = PlannerWalkingGenerator(params, cfg, initial_com_xy=scenario.initial_com,
+    gen = WalkingPatternGenerator(params, pieces=[VectorFieldPiece(cfg)],
+                                  initial_com_xy=scenario.initial_com,
                                   initial_yaw=scenario.initial_yaw)
     T = params.sampling_period
     vf = PlannerVectorField(plan.fields, plan.subgoals, cfg, seed=scenario.seed, period=T,
@@ -189,7 +191,7 @@ def build(scenario, meshcat=None):
         builder.AddNamedSystem("planner_vector_field", vf)
         builder.Connect(built.plant.GetOutputPort("com_state"), vf.GetInputPort("com_state"))
         builder.Connect(gen.GetOutputPort("trunk_yaw"), vf.GetInputPort("trunk_yaw"))
-        builder.Connect(vf.GetOutputPort("vector_field"), gen.get_vector_field_input_port())
+        builder.Connect(vf.GetOutputPort("vector_field"), gen.GetInputPort("vector_field"))
         builder.Disconnect(built.systems["reference_velocity"].get_output_port(),
                            gen.get_reference_velocity_input_port())
         builder.Connect(vf.GetOutputPort("command"), gen.get_reference_velocity_input_port())

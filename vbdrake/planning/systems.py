@@ -1,8 +1,8 @@
 """Drake systems of the planner experiments (thesis ch. 5).
 
 :class:`PlannerVectorField` reads the CoM position (optionally through a noisy localization)
-and outputs the linearization of theta* the MPC uses; :class:`PlannerWalkingGenerator` is the
-pattern generator with the vector-field term in its position QP and the heading and
+and outputs the linearization of theta* the MPC uses; :class:`VectorFieldPiece` is the
+pattern generator's piece with the vector-field term in its position QP and the heading and
 visibility terms in its orientation QP.
 """
 
@@ -14,18 +14,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vbdrake.locomotion.gait import plan_state_at
-from vbdrake.locomotion.herdt import (
-    FootstepRegularizationTerm,
-    FootYawTerm,
-    JerkTerm,
-    YawAngleTerm,
-    YawJerkTerm,
-    YawLimitConstraint,
-    YawRateTerm,
-    ZmpCentringTerm,
-)
-from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.parameters import WalkingParameters
+from vbdrake.locomotion.pieces import Contribution, Piece, TickInputs
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.field import FieldGrid
 from vbdrake.planning.synthesis import synthesis_at, wrap_angle
@@ -348,115 +337,88 @@ def turning_rate(vf) -> float:
     return float(vf[VF_DX] * v[0] + vf[VF_DY] * v[1])
 
 
-def planner_position_terms(p: WalkingParameters, config: PlannerConfig):
-    """Eq. 3.14 with the velocity term replaced by the vector-field term (eq. 5.1)."""
-    terms = [JerkTerm(p.jerk_weight), VectorFieldTerm(config.field_weight),
-             ZmpCentringTerm(p.zmp_weight), FootstepRegularizationTerm()]
-    if config.footstep_velocity_weight > 0.0:
-        terms.append(FieldFootstepVelocityTerm(config.footstep_velocity_weight))
-    return terms
+class VectorFieldPiece(Piece):
+    """The planner's vector field in the pattern generator (thesis §5.2), a piece of
+    :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`.
 
-
-def planner_yaw_terms(p: WalkingParameters, config: PlannerConfig):
-    """The orientation QP of §5.2.3: heading tracking (eq. 4.17's angle term), damping."""
-    return [YawRateTerm(config.yaw_rate_weight), YawAngleTerm(config.heading_weight),
-            YawJerkTerm(p.yaw_jerk_weight), FootYawTerm(p.foot_yaw_weight)]
-
-
-class PlannerWalkingGenerator(WalkingPatternGenerator):
-    """The pattern generator driven by the planner's vector field (thesis §5.2).
-
-    .. pydrake_system::
-
-        name: PlannerWalkingGenerator
-        input_ports:
-        - reference_velocity
-        - com_state
-        - vector_field
-        output_ports:
-        - com_reference
-        - zmp_reference
-        - trunk_yaw
-        - support_phase
-        - left_foot_pose
-        - right_foot_pose
-        - swing_foot_reference
-        - support_foot_pose
-        - footsteps
-
-    The ports of :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`, plus
-    ``vector_field`` (7, :class:`PlannerVectorField`'s). Position QP: jerk, the vector-field
-    term (eq. 5.1), ZMP centring. Orientation QP: the trunk tracks the heading
-    theta_j = theta0 + grad theta . (c_j - c_0) along the CoM positions c_j predicted by the
-    previous plan, under the foot-yaw limits and the visibility limit |bearing| <=
-    phi_max - visibility_margin at every sample. ``reference_velocity`` only starts and stops
+    It declares the generator's input ``vector_field`` (7, :class:`PlannerVectorField`'s) and
+    owns two slots. ``velocity``: the vector-field term (eq. 5.1) in the velocity term's place
+    (and, with ``config.footstep_velocity_weight``, the velocity the footsteps carry along the
+    field). ``yaw_target``: the trunk tracks the heading theta_j = theta0 + grad theta .
+    (c_j - c_0) along the CoM positions c_j predicted by the previous plan (heading and yaw-rate
+    weights from the config), under the foot-yaw limits and the visibility limit |bearing| <=
+    phi_max - visibility_margin at every sample (:class:`~vbdrake.planning.terms.
+    VisibilityConstraint`). The generator's ``reference_velocity`` then only starts and stops
     the gait (connect :class:`PlannerVectorField`'s ``command``).
     """
 
-    def __init__(self, params: WalkingParameters, config: PlannerConfig, *,
-                 initial_com_xy=(0.0, 0.0), initial_yaw: float = 0.0):
+    name = "vector_field"
+    slots = ("velocity", "yaw_target")
+
+    def __init__(self, config: PlannerConfig, name: str = "vector_field"):
         config.validate()
-        super().__init__(params, initial_com_xy=initial_com_xy, initial_yaw=initial_yaw,
-                         closed_loop=True,
-                         position_terms=planner_position_terms(params, config),
-                         yaw_terms=planner_yaw_terms(params, config),
-                         yaw_constraint_sets=[YawLimitConstraint(), VisibilityConstraint()])
         self.config = config
+        self.name = name
         self.landmark = np.asarray(config.landmark, float)
-        self._field_port = self.DeclareVectorInputPort("vector_field", VECTOR_FIELD_SIZE)
-        self._pred_key = None
-        self._pred = None
+        self._field_port = None
 
-    def get_vector_field_input_port(self):
-        return self._field_port
+    def position_terms(self, params):
+        terms = [VectorFieldTerm(self.config.field_weight)]
+        if self.config.footstep_velocity_weight > 0.0:
+            terms.append(FieldFootstepVelocityTerm(self.config.footstep_velocity_weight))
+        return terms
 
-    def predicted_com(self, context) -> tuple[np.ndarray, np.ndarray, float]:
-        """(c_0 (2,), c_j (N, 2), current yaw): the CoM now (measured) and at the horizon
-        samples as the previous plan predicts them (its jerks shifted by one sample)."""
-        st = self.generator_state(context)
-        t = context.get_time()
-        key = (t, st.solves)
-        if key == self._pred_key:
-            return self._pred
-        cx, cy, th = plan_state_at(st, t)
-        if self._com_state_port.HasValue(context):
-            c = np.asarray(self._com_state_port.Eval(context), float)
-            cx = np.array([c[0], c[3], cx[2]])
-            cy = np.array([c[1], c[4], cy[2]])
-        shift = 1 if t - st.plan_t0 > 0.5 * self.params.sampling_period else 0
-        jx = np.r_[st.jerk_x[shift:], np.zeros(shift)]
-        jy = np.r_[st.jerk_y[shift:], np.zeros(shift)]
-        pm = self.mpc.pm
-        pred = np.column_stack([pm.Sp @ cx + pm.Up @ jx, pm.Sp @ cy + pm.Up @ jy])
-        self._pred_key, self._pred = key, (np.array([cx[0], cy[0]]), pred, float(th[0]))
-        return self._pred
+    def yaw_constraint_sets(self, params):
+        return [VisibilityConstraint()]
+
+    def declare(self, generator) -> None:
+        if self._field_port is not None:
+            raise ValueError(f"piece {self.name!r} already belongs to a generator")
+        self._field_port = generator.DeclareVectorInputPort("vector_field", VECTOR_FIELD_SIZE)
 
     def field(self, context) -> np.ndarray:
         v = np.asarray(self._field_port.Eval(context), float)
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"PlannerWalkingGenerator: vector_field input is not finite: {v}")
+            raise ValueError(f"WalkingPatternGenerator: vector_field input is not finite: {v}")
         return v
 
-    def mpc_extras(self, context) -> dict:
+    def predicted_com(self, generator, inputs: TickInputs):
+        """(c_0 (2,), c_j (N, 2), current yaw): the CoM now (measured) and at the horizon
+        samples as the previous plan predicts them (its jerks shifted by one sample)."""
+        st, t = inputs.state, inputs.t
+        cx, cy, th = plan_state_at(st, t)
+        if inputs.com_state is not None:
+            c = inputs.com_state
+            cx = np.array([c[0], c[3], cx[2]])
+            cy = np.array([c[1], c[4], cy[2]])
+        shift = 1 if t - st.plan_t0 > 0.5 * generator.params.sampling_period else 0
+        jx = np.r_[st.jerk_x[shift:], np.zeros(shift)]
+        jy = np.r_[st.jerk_y[shift:], np.zeros(shift)]
+        pm = generator.mpc.pm
+        pred = np.column_stack([pm.Sp @ cx + pm.Up @ jx, pm.Sp @ cy + pm.Up @ jy])
+        return np.array([cx[0], cy[0]]), pred, float(th[0])
+
+    def tick(self, generator, context, inputs, memory, activation) -> Contribution:
         vf = self.field(context)
-        c0, pred, yaw = self.predicted_com(context)
+        c0, pred, yaw = self.predicted_com(generator, inputs)
+        cfg = self.config
         los0 = math.atan2(self.landmark[1] - c0[1], self.landmark[0] - c0[0])
-        return {
+        extras = {
             "vector_field": {"theta0": vf[VF_THETA0], "grad": vf[VF_DX:VF_DY + 1],
                              "unit": np.array([vf[VF_SIGN], vf[VF_LATERAL]]),
                              "speed": vf[VF_SPEED]},
             "visibility": {"landmark": self.landmark, "predicted_com": pred,
-                           "limit": self.config.phi_max - self.config.visibility_margin,
+                           "limit": cfg.phi_max - cfg.visibility_margin,
                            "bearing_now": float(wrap_angle(los0 - yaw))},
         }
+        target = None  # heading targets (N,) along the predicted CoM; none once arrived
+        if vf[VF_SPEED] != 0.0:
+            ahead = pred - c0 + cfg.heading_lead * reference_velocity_world(vf)
+            delta = vf[VF_DX] * ahead[:, 0] + vf[VF_DY] * ahead[:, 1]
+            target = unwrap_near([vf[VF_THETA0]], yaw)[0] + delta
+        return Contribution(extras=extras, yaw_target=target, weights=self.yaw_weights())
 
-    def yaw_target(self, context):
-        """Heading targets (N,) along the predicted CoM positions; None once arrived."""
-        vf = self.field(context)
-        if vf[VF_SPEED] == 0.0:
-            return None
-        c0, pred, yaw = self.predicted_com(context)
-        ahead = pred - c0 + self.config.heading_lead * reference_velocity_world(vf)
-        delta = vf[VF_DX] * ahead[:, 0] + vf[VF_DY] * ahead[:, 1]
-        theta0 = unwrap_near([vf[VF_THETA0]], yaw)[0]
-        return theta0 + delta
+    def yaw_weights(self) -> dict:
+        """The orientation QP's weights while this piece owns the yaw target: heading
+        tracking and yaw-rate damping (§5.2.3)."""
+        return {"yaw_rate": self.config.yaw_rate_weight, "yaw_angle": self.config.heading_weight}

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import FootstepVelocityTerm, HorizonProblem, YawProblem
+from vbdrake.locomotion.herdt import FootstepVelocityTerm, HorizonProblem, YawProblem, weight_of
 
 
 def rot(theta: float) -> np.ndarray:
@@ -100,7 +100,7 @@ class VectorFieldTerm:
 
     def matrices(self, pb: HorizonProblem):
         M, r = self.affine_error(pb)
-        w = self.weight
+        w = weight_of(self, pb)
         return w * (M.T @ M), w * (M.T @ r), 0.5 * w * float(r @ r)
 
 

@@ -4,7 +4,7 @@ reconstruction (thesis ch. 6, Fig. 6.5): the perception-decision-action loop of 
 Diagram: MultibodyPlant (discrete, 1 ms) + SceneGraph with the textured scene (a board lying
 across the path, or stairs; collision geometry in the plant, textures for the cameras) ->
 two RgbdSensors on the humanoid's head -> StereoDepth -> TsdfEstimator (ICP started from the
-robot's kinematic odometry) -> height map -> TerrainPatternGenerator (footholds, landing
+robot's kinematic odometry) -> height map -> WalkingPatternGenerator with the FootholdPiece (footholds, landing
 heights, swing apex, CoM height over the support foot) -> WholeBodyController (early-contact
 compliance) -> plant. With ``rough.perception`` off (``rough-unknown``) there are no cameras
 and no map: the plain generator walks as on flat ground.
@@ -103,8 +103,9 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
         add_humanoid_meshcat,
         humanoid_columns,
     )
+    from vbdrake.locomotion.pieces import VelocityPiece
     from vbdrake.locomotion.systems import WalkingPatternGenerator
-    from vbdrake.terrain.systems import CameraPoses, TerrainPatternGenerator, ToeStubMonitor
+    from vbdrake.terrain.systems import CameraPoses, FootholdPiece, ToeStubMonitor
 
     rough, cfg, params = scenario.rough, scenario.reconstruction, scenario.walking
     rough.validate()
@@ -123,12 +124,12 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     q0 = plant.GetPositions(ctx0)
 
     common = dict(initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
+    pieces = [VelocityPiece()]
     if rough.perception:
-        gen = TerrainPatternGenerator(params, footholds=rough.footholds,
-                                      known_ground=[(start_polygon(scenario), 0.0)],
-                                      height_bias=rough.map_height_bias, **common)
-    else:
-        gen = WalkingPatternGenerator(params, **common)
+        pieces.append(FootholdPiece(params, rough.footholds,
+                                    known_ground=[(start_polygon(scenario), 0.0)],
+                                    height_bias=rough.map_height_bias))
+    gen = WalkingPatternGenerator(params, pieces=pieces, **common)
     gen = builder.AddNamedSystem("pattern_generator", gen)
     loop, loggers = add_humanoid_loop(builder, plant, scenario, gen, q0)
     wbc = loop["wbc"]
@@ -157,7 +158,7 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
             cfg, intr, map_bounds(scenario), X_WC0, period, 1.5 * offset))
         builder.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
         builder.Connect(cam.get_output_port(), est.GetInputPort("X_WC_odometry"))
-        builder.Connect(est.GetOutputPort("heightmap"), gen.get_height_map_input_port())
+        builder.Connect(est.GetOutputPort("heightmap"), gen.GetInputPort("height_map"))
         systems.update({"stereo": stereo, "estimator": est, "camera_odometry": cam,
                         "left_camera": left, "right_camera": right,
                         "camera_true_log": _log(builder, cam.get_output_port(), period,

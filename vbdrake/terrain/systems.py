@@ -1,4 +1,4 @@
-"""Drake systems of the rough-terrain walk: the pattern generator that reads the height map,
+"""Drake systems of the rough-terrain walk: the pattern generator's piece that reads the height map,
 the head cameras' pose from the robot's kinematics, and the toe-stub monitor."""
 
 from __future__ import annotations
@@ -17,38 +17,22 @@ from vbdrake.locomotion.footholds import (
     FootholdPlanner,
     HeightGrid,
 )
-from vbdrake.locomotion.herdt import FootstepReachabilityConstraint, ZmpSupportConstraint, place
-from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.locomotion.herdt import place
+from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.parameters import WalkingParameters
 
 
-class TerrainPatternGenerator(WalkingPatternGenerator):
-    """The walking pattern generator on a height map (thesis ch. 6.1, Fig. 6.5).
+class FootholdPiece(Piece):
+    """The pattern generator on a height map (thesis ch. 6.1, Fig. 6.5), a piece of
+    :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`.
 
-    .. pydrake_system::
-
-        name: TerrainPatternGenerator
-        input_ports:
-        - reference_velocity
-        - com_state
-        - height_map
-        output_ports:
-        - com_reference
-        - zmp_reference
-        - trunk_yaw
-        - support_phase
-        - left_foot_pose
-        - right_foot_pose
-        - swing_foot_reference
-        - support_foot_pose
-        - footsteps
-
-    The same MPC with one more constraint set, :class:`~vbdrake.locomotion.footholds.
-    FootholdConstraint`: every footstep of the horizon inside the safe interval of the map
-    along its direction (no sole half on an edge, none on unknown cells). Each landing gets
-    its height from the map, each swing an apex above the mapped ground it passes over, and
-    the CoM height reference follows the support foot's ground (``com_reference`` z is
-    ``com_height`` above it, ramped over the step after each landing).
+    It declares the generator's input ``height_map`` and adds one constraint set,
+    :class:`~vbdrake.locomotion.footholds.FootholdConstraint`: every footstep of the horizon
+    inside the safe interval of the map along its direction (no sole half on an edge, none on
+    unknown cells). It owns the ``landing_heights`` slot: each landing gets its height from
+    the map, each swing an apex above the mapped ground it passes over, and the CoM height
+    reference follows the support foot's ground (``com_reference`` z is ``com_height`` above
+    it, ramped over the step after each landing).
 
     ``height_map``: an object with ``x`` (nx,), ``y`` (ny,), ``z`` (ny, nx) in world, NaN
     unknown (the TsdfEstimator's ``heightmap``), or None. The ground under the feet and the
@@ -57,24 +41,29 @@ class TerrainPatternGenerator(WalkingPatternGenerator):
     miscalibrated map, to exercise the controller's early-contact compliance (thesis 6.1).
     """
 
-    def __init__(self, params: WalkingParameters | None = None, *,
-                 footholds: FootholdParameters | None = None, known_ground=(),
-                 height_bias: float = 0.0, **kwargs):
-        params = params if params is not None else WalkingParameters()
-        sets = kwargs.pop("constraint_sets", None)
-        sets = list(sets) if sets is not None else [ZmpSupportConstraint(),
-                                                     FootstepReachabilityConstraint()]
-        super().__init__(params, constraint_sets=sets + [FootholdConstraint()], **kwargs)
+    name = "footholds"
+    slots = ("landing_heights",)
+
+    def __init__(self, params: WalkingParameters, footholds: FootholdParameters | None = None,
+                 known_ground=(), height_bias: float = 0.0, name: str = "footholds"):
+        self.name = name
+        self.foot = params.foot
         self.planner = FootholdPlanner(
             FootholdEvaluator(params.foot, footholds),
             (min(params.reachability_x), max(params.reachability_x)),
             params.foot.lateral_separation)
         self.known_ground = [(np.asarray(poly, float), float(z)) for poly, z in known_ground]
         self.height_bias = float(height_bias)
-        self._height_map_port = self.DeclareAbstractInputPort("height_map", Value[object](None))
+        self._height_map_port = None
 
-    def get_height_map_input_port(self):
-        return self._height_map_port
+    def constraint_sets(self, params):
+        return [FootholdConstraint()]
+
+    def declare(self, generator) -> None:
+        if self._height_map_port is not None:
+            raise ValueError(f"piece {self.name!r} already belongs to a generator")
+        self._height_map_port = generator.DeclareAbstractInputPort("height_map",
+                                                                   Value[object](None))
 
     def grid(self, context, st) -> HeightGrid | None:
         """The map of this tick, with the ground under the feet and ``known_ground`` filled
@@ -85,20 +74,18 @@ class TerrainPatternGenerator(WalkingPatternGenerator):
         if hmap is None:
             return None
         grid = HeightGrid(hmap.x, hmap.y, np.asarray(hmap.z) + self.height_bias)
-        sole = np.asarray(self.params.foot.corners())
+        sole = np.asarray(self.foot.corners())
         for side, pose in st.feet.items():
             grid = grid.fill_unknown(place(sole, pose), st.heights[side])
         for poly, z in self.known_ground:
             grid = grid.fill_unknown(poly, z)
         return grid
 
-    def mpc_extras(self, context) -> dict:
-        return {"footholds": self.planner}
-
-    def tick_options(self, context, state) -> dict:
-        grid = self.grid(context, state)
-        self.planner.update(grid, state.planned)
-        return {"terrain": self.planner if grid is not None else None}
+    def tick(self, generator, context, inputs, memory, activation) -> Contribution:
+        grid = self.grid(context, inputs.state)
+        planner = self.planner.for_tick(grid, inputs.state.planned)
+        return Contribution(extras={"footholds": planner},
+                            terrain=planner if grid is not None else None)
 
 
 class CameraPoses(LeafSystem):

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint, residual_term
+from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint, residual_term, weight_of
 from vbdrake.parameters import CameraParameters
 
 
@@ -245,7 +245,7 @@ class VisualFeatureTerm:
     """(beta/2) sum_l ||S_l^m - S_l^d||^2 over the horizon (eq. 4.10 with eq. 4.16, W = I).
 
     Inactive (zero) when the features are not visible; the generator then stops the robot.
-    ``stopping`` (set by the generator once the features have converged): the error is that
+    The problem's ``stopping`` flag (set by the servo piece once the features have converged): the error is that
     of the camera over the middle of the final stance at the samples after the stop's last
     landing (:func:`_feature_affine`), and only those; the last footsteps are placed where the
     robot, standing centred on them, sees the desired features, and the CoM is left to the
@@ -258,17 +258,18 @@ class VisualFeatureTerm:
         self.weight = weight
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(-1)
-        self.stopping = False
         self.stop_gain = 10.0
 
     def matrices(self, pb):
         f = pb.extras.get("features")
-        if f is None or not f.get("visible", False) or self.weight == 0.0:
+        weight = weight_of(self, pb)
+        if f is None or not f.get("visible", False) or weight == 0.0:
             return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
-        M, r = _feature_affine(pb, self.cam, final_stance=self.stopping)
+        stopping = bool(pb.flags.get("stopping", False))
+        M, r = _feature_affine(pb, self.cam, final_stance=stopping)
         N = pb.N
         r = r - np.repeat(self.s_star, N)  # the desired features, constant over the horizon
-        final = final_stance_samples(pb) if self.stopping else None
+        final = final_stance_samples(pb) if stopping else None
         if final is not None:  # stopping: only the final stance's error
             keep = np.zeros(N, bool)
             keep[final[0]] = True
@@ -277,9 +278,9 @@ class VisualFeatureTerm:
             # A terminal cost: weighted as if it covered the horizon, stop_gain times over
             # (1: vs-coupled stopped 3.3 cm off, 0.0196 in the features; 5: 2.2 cm, 0.012;
             # 20: 1.6 cm, 0.008; the jerks of the stop steps are what it is traded against).
-            w = self.weight * self.stop_gain * N / len(final[0])
+            w = weight * self.stop_gain * N / len(final[0])
         else:
-            w = self.weight
+            w = weight
         return residual_term(w, M, r)
 
 
@@ -294,23 +295,23 @@ class FinalStanceRestTerm:
 
     def __init__(self, weight: float = 1.0):
         self.weight = weight
-        self.stopping = False
 
     def matrices(self, pb):
-        final = final_stance_samples(pb) if self.stopping and self.weight > 0.0 else None
+        w = weight_of(self, pb)
+        final = final_stance_samples(pb) if pb.flags.get("stopping", False) and w > 0.0 else None
         if final is None:
             return np.zeros((pb.n, pb.n)), np.zeros(pb.n), 0.0
         q = final[0]
         Mx, rx, My, ry = pb.com_velocity_map()
-        return residual_term(self.weight, np.vstack([Mx[q], My[q]]), np.r_[rx[q], ry[q]])
+        return residual_term(w, np.vstack([Mx[q], My[q]]), np.r_[rx[q], ry[q]])
 
 
 class StandingMarginConstraint(TightenedZmpSupportConstraint):
-    """Standing after the stop (``active``, set by the generator): the ZMP inside the support
+    """Standing after the stop (the problem's ``standing`` flag, set by the servo piece): the ZMP inside the support
     polygon of both feet shrunk by ``margin`` more than the walking margins, from the second
     sample on (:class:`~vbdrake.locomotion.herdt.TightenedZmpSupportConstraint`; the first
     sample keeps the plain polygon, room for the measured state to be off the plan, and
-    :class:`~vbdrake.locomotion.herdt.TightenedHerdtMpc` drops the margin for a tick that is
+    :class:`~vbdrake.locomotion.herdt.HerdtMpc` (``relax_soft``) drops the margin for a tick that is
     infeasible with it, after a push). The CoM at rest is over its ZMP: the visual term may
     lean it within the stance, never to where a small disturbance tips it over the polygon's
     edge. No rows otherwise."""
@@ -320,10 +321,9 @@ class StandingMarginConstraint(TightenedZmpSupportConstraint):
     def __init__(self, margin: float = 0.025):
         super().__init__(margin)
         self.margin = margin
-        self.active = False
 
     def matrices(self, pb):
-        if (not self.active or self.margin <= 0.0
+        if (not pb.flags.get("standing", False) or self.margin <= 0.0
                 or np.any(np.asarray(pb.schedule.support_index) >= 0)):
             return np.zeros((0, pb.n)), np.zeros(0), np.zeros(0)
         return super().matrices(pb)

@@ -33,7 +33,8 @@ from vbdrake.vision.features import (
     features_from_corners,
 )
 from vbdrake.vision.servo import camera_pose, project, rot_z, rotate_features
-from vbdrake.vision.servo_systems import FeatureStabilizer, VisualServoGenerator, head_camera
+from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.vision.servo_systems import FeatureStabilizer, VisualServoPiece, head_camera
 
 RENDERER = "vtk"
 
@@ -142,7 +143,7 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
                                                    scenario.control_period)
             built.systems["servo"] = dune
         else:
-            builder.Connect(est.get_output_port(), gen.get_features_input_port())
+            builder.Connect(est.get_output_port(), gen.GetInputPort("features"))
         built.loggers["features"] = LogVectorOutput(est.get_output_port(), builder,
                                                     scenario.control_period)
         built.systems.update({"estimator": est, "sensor": sensor})
@@ -172,16 +173,19 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
 
 
 def _coupled_generator(scenario, cam, s_star, poster):
+    """The pattern generator with the coupled visual servo as its one piece."""
     cfg = scenario.servo
-    return VisualServoGenerator(
-        scenario.walking, cam, s_star, visual_weight=cfg.visual_weight,
+    piece = VisualServoPiece(
+        cam, s_star, visual_weight=cfg.visual_weight,
         damping_weight=cfg.damping_weight, ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
         standing_damping=cfg.standing_damping, image_constraints=cfg.image_constraints,
         stop_gain=cfg.stop_gain, standing_margin=cfg.standing_margin,
         restart_error=cfg.restart_error,
         zmp_tightening=cfg.zmp_tightening,
-        converged_error=cfg.converged_error, marker_size=poster.marker_size,
-        initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
+        converged_error=cfg.converged_error, marker_size=poster.marker_size)
+    return WalkingPatternGenerator(scenario.walking, pieces=[piece],
+                                   initial_com_xy=scenario.initial_com,
+                                   initial_yaw=scenario.initial_yaw)
 
 
 def _head_camera(builder, plant, scene_graph, cam: CameraParameters):
@@ -275,7 +279,7 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     builder.Connect(est.get_output_port(), stab.GetInputPort("features"))
     builder.Connect(cams.get_output_port(), stab.GetInputPort("X_WC"))
     builder.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
-    builder.Connect(stab.get_output_port(), gen.get_features_input_port())
+    builder.Connect(stab.get_output_port(), gen.GetInputPort("features"))
 
     # The servo walks on its visual term: a zero reference velocity.
     loop, loggers = add_humanoid_loop(
@@ -374,11 +378,18 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     n = min(len(t), data.shape[1])
     err = np.linalg.norm(data[:8, :n] - np.asarray(s_star).reshape(-1, 1), axis=0)
     visible = data[12, :n] > 0.5
-    st = built.generator.generator_state(built.generator.GetMyContextFromRoot(context))
+    gen = built.generator
+    gen_ctx = gen.GetMyContextFromRoot(context)
+    st = gen.generator_state(gen_ctx)
     landings = [f.t_land for f in st.placed if f.t_land > 0]
     conv = convergence(t[:n], err, visible, cfg.converged_error, landings)
-    stop_t = (built.systems["servo"].converged_at if "servo" in built.systems
-              else st.user.get("converged_at"))
+    if "servo" in built.systems:  # the decoupled scheme's servo
+        servo = built.systems["servo"]
+        servo_ctx = servo.GetMyContextFromRoot(context)
+        stop_t, resumed = servo.converged_at(servo_ctx), servo.resumed(servo_ctx)
+    else:
+        memory = gen.piece_memory(gen_ctx, "visual")
+        stop_t, resumed = memory.converged_at, memory.resumed
     # Ground truth (test oracle only): final pose against the goal; detector error.
     final = np.array([table["com_x"][-1], table["com_y"][-1]])
     yaw = float(table["yaw"][-1])
@@ -400,13 +411,11 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
         true_s, _ = project(poster.marker_corners_W(), R, p)
         gt_errors += list(np.hypot(*((raw[:8, k].reshape(4, 2) - true_s) * cam.focal).T))
     gt = np.array(gt_errors) if gt_errors else np.array([math.nan])
-    resumed = (built.systems["servo"].resumed if "servo" in built.systems
-               else st.user.get("resumed", 0))
-    relaxed = getattr(built.generator.mpc, "relaxed_ticks", [])
+    relaxed = st.relaxed_ticks
     return {
         **conv,
         # Ticks solved once more with the plain soles and without the soft velocity limit
-        # (TightenedHerdtMpc), infeasible with them.
+        # (HerdtMpc's relax_soft), infeasible with them.
         "zmp_tightening_dropped_ticks": len(relaxed),
         "stop_requested_at_s": stop_t,
         "servo_resumed": int(resumed),

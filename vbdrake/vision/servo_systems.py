@@ -3,6 +3,7 @@ and the pattern generator with the visual term (the coupled scheme of thesis ch.
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
 
 import numpy as np
@@ -11,17 +12,16 @@ from pydrake.geometry import FramePoseVector, GeometryFrame
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from vbdrake.locomotion.gait import plan_state_at
 from vbdrake.locomotion.herdt import (
     ComVelocityLimit,
-    FootstepReachabilityConstraint,
+    FootstepVelocityTerm,
     MeanVelocityLimit,
-    TightenedHerdtMpc,
     TightenedZmpSupportConstraint,
-    ZmpSupportConstraint,
-    default_position_terms,
+    VelocityTrackingTerm,
 )
-from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.parameters import CameraParameters, WalkingParameters
+from vbdrake.locomotion.pieces import Contribution, Piece
+from vbdrake.parameters import CameraParameters
 from vbdrake.vision.head import HeadFrame
 from vbdrake.vision.servo import (
     camera_in_head,
@@ -46,161 +46,194 @@ def head_camera(scene_graph, cam: CameraParameters) -> HeadFrame:
     return HeadFrame(scene_graph, mount_offset(cam), {"camera": camera_in_head(cam)}, name="head")
 
 
-class VisualServoGenerator(WalkingPatternGenerator):
-    """The pattern generator whose objective is the visual error over the horizon (eq. 4.17)
-    instead of a reference velocity: jerks, ZMP centring and the visual term, the walking speed
-    bounded (forward its mean over a step, :class:`~vbdrake.locomotion.herdt.MeanVelocityLimit`;
-    sideways the instantaneous velocity, :class:`~vbdrake.locomotion.herdt.ComVelocityLimit`,
-    above the sway's peak). It walks while the feature
-    error is above the threshold; then it takes the step in progress and one more and stands in
-    double support: those last footsteps are placed by the visual error of the final stance
-    (the camera over the middle of the feet, where the CoM comes to rest; so the robot stops
-    where the features are, not a stopping distance beyond), the CoM brought to rest over them;
-    standing, the ZMP is held ``standing_margin`` inside the support polygon while the visual
-    term leans the CoM within it (:meth:`tick_options`). It walks again only for an error above
-    ``restart_error`` at rest. Features lost make it slow down and stop (velocity term to zero,
-    no visual term), and walking resumes when they return.
+@dc.dataclass
+class ServoMemory:
+    """What the visual servo piece remembers (in the generator's state): eq. 4.17's Theta^0
+    as last estimated from the features, when the features converged (None: servoing), and
+    how often servoing resumed after a stop."""
 
-    ``damping_weight``: a velocity-to-zero term while servoing (eq. 4.17 has none; with one,
-    the visual gradient is balanced by a velocity penalty and the robot approaches the goal as
-    a first-order lag instead of at its speed limit; without one, goals to the side make the
-    first steps' QPs infeasible, :class:`~vbdrake.vision.servo_config.ServoConfig`).
+    theta0: float | None = None
+    converged_at: float | None = None
+    resumed: int = 0
 
-    ``zmp_tightening``: > 0, the ZMP bounds from the second sample on shrunk by that much
-    (:class:`~vbdrake.locomotion.herdt.TightenedZmpSupportConstraint`, solved by
-    :class:`~vbdrake.locomotion.herdt.TightenedHerdtMpc`, which drops the tightening for a tick
-    that is infeasible with it): room for the next tick's measured state to be off the plan
-    when the visual term holds the plan on the edge of the soles (vs-coupled-beta).
 
-    Extra input port ``features`` (13): the FeatureEstimator's s (8), Z (4), visible (1).
+class VisualServoPiece(Piece):
+    """The coupled visual servo (thesis eq. 4.17), a piece of
+    :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`: the visual error over the
+    horizon in the position QP instead of a reference velocity (:class:`~vbdrake.vision.servo.
+    VisualFeatureTerm`), the walking speed bounded (forward its mean over a step,
+    :class:`~vbdrake.locomotion.herdt.MeanVelocityLimit`; sideways the instantaneous velocity,
+    :class:`~vbdrake.locomotion.herdt.ComVelocityLimit`, above the sway's peak), the predicted
+    features kept in the image (eq. 4.21). It declares the generator's input ``features``
+    (13: the FeatureEstimator's s (8), Z (4), visible (1)).
+
+    It walks while the feature error is above the threshold; then it takes the step in
+    progress and one more and stands in double support: those last footsteps are placed by
+    the visual error of the final stance (the camera over the middle of the feet, where the
+    CoM comes to rest; so the robot stops where the features are, not a stopping distance
+    beyond), the CoM brought to rest over them; standing, the ZMP is held ``standing_margin``
+    inside the support polygon while the visual term leans the CoM within it. It walks again
+    only for an error above ``restart_error`` at rest. Features lost make it slow down and
+    stop (velocity term to zero, no visual term), and walking resumes when they return.
+
+    The visual weight ramps in over ``ramp`` seconds from the time the piece is switched on
+    (its activation; t = 0 for a piece active from the start).
+
+    ``owns_velocity`` (default): the piece owns the ``velocity`` slot: the velocity term
+    (against the ``reference_velocity`` input, zero for a servo) is its damping and it decides
+    when the robot walks. ``damping_weight``: that damping while servoing (eq. 4.17 has none;
+    with one, the visual gradient is balanced by a velocity penalty and the robot approaches
+    the goal as a first-order lag instead of at its speed limit; without one, goals to the side
+    make the first steps' QPs infeasible, :class:`~vbdrake.vision.servo_config.ServoConfig`).
+    Without it the piece adds its terms to another velocity owner's (a planner's field).
+
+    ``owns_yaw`` (default): the piece owns the ``yaw_target`` slot: the yaw QP tracks Theta^0 =
+    theta_now + psi_now - psi* (psi the bearing of the target's normal, by PnP from the
+    features, ``marker_size``) with light yaw-rate damping; re-estimated at every sighting, or
+    once at the start as the thesis does (``track_theta0=False``).
+
+    ``zmp_tightening``: > 0, the piece owns the ``zmp_constraint`` slot: the ZMP bounds from
+    the second sample on shrunk by that much (:class:`~vbdrake.locomotion.herdt.
+    TightenedZmpSupportConstraint`), dropped for a tick that is infeasible with it (the MPC's
+    ``relax_soft``, also on with ``standing_margin``): room for the next tick's measured state
+    to be off the plan when the visual term holds the plan on the edge of the soles
+    (vs-coupled-beta).
     """
 
-    def __init__(self, params: WalkingParameters, cam: CameraParameters, s_star, *,
-                 visual_weight: float, damping_weight: float = 0.04, ramp: float = 1.6,
-                 vx_max: float = 0.3, vy_max: float = 0.35, image_constraints: bool = True,
+    def __init__(self, cam: CameraParameters, s_star, *, visual_weight: float,
+                 damping_weight: float = 0.04, ramp: float = 1.6, vx_max: float = 0.3,
+                 vy_max: float = 0.35, image_constraints: bool = True,
                  converged_error: float = 0.02, marker_size: float | None = None,
                  yaw_weight: float = 1.0, track_theta0: bool = True,
                  standing_damping: float = 0.1, standing_margin: float = 0.025,
                  stop_gain: float = 10.0, restart_error: float | None = None,
-                 zmp_tightening: float = 0.0, **kw):
-        terms = default_position_terms(params)
-        self.velocity_term = terms[1]
-        self.visual_term = VisualFeatureTerm(visual_weight, cam, s_star)
-        terms.append(self.visual_term)
-        self.rest_term = FinalStanceRestTerm(params.velocity_weight)
-        terms.append(self.rest_term)
-        step = max(1, int(round(params.step_period / params.sampling_period)))
-        # The ZMP constraint: the soles, or with zmp_tightening > 0 the soles shrunk by that
-        # much from the second sample on, dropped for a tick only when it is infeasible
-        # (TightenedHerdtMpc). The instantaneous lateral bound only if finite.
-        zmp = (TightenedZmpSupportConstraint(zmp_tightening) if zmp_tightening > 0.0
-               else ZmpSupportConstraint())
-        csets = [zmp, FootstepReachabilityConstraint(),
-                 MeanVelocityLimit(vx_max, math.inf, step, 2 * step)]
-        if math.isfinite(vy_max):
-            csets.append(ComVelocityLimit(math.inf, vy_max, soft=True))
-        if image_constraints:
-            csets.append(ImageVisibilityConstraint(cam))
-        self.standing_margin = StandingMarginConstraint(standing_margin)
-        csets.append(self.standing_margin)
-        from vbdrake.locomotion.herdt import FootYawTerm, YawAngleTerm, YawJerkTerm, YawRateTerm
-
-        # The yaw QP tracks Theta^0 (eq. 4.17) with light yaw-rate damping.
-        yaw_terms = [YawRateTerm(0.1 * params.yaw_rate_weight), YawAngleTerm(yaw_weight),
-                     YawJerkTerm(params.yaw_jerk_weight), FootYawTerm(params.foot_yaw_weight)]
-        super().__init__(params, position_terms=terms, constraint_sets=csets,
-                         yaw_terms=yaw_terms, **kw)
-        if zmp_tightening > 0.0 or standing_margin > 0.0:  # the base built a plain HerdtMpc
-            self.mpc = TightenedHerdtMpc(self.params, terms, csets, yaw_terms)
+                 zmp_tightening: float = 0.0, owns_velocity: bool = True,
+                 owns_yaw: bool = True, name: str = "visual"):
+        self.name = name
         self.cam = cam
         self.s_star = np.asarray(s_star, float).reshape(-1)
         self.beta, self.damping, self.ramp = visual_weight, damping_weight, ramp
+        self.vx_max, self.vy_max = vx_max, vy_max
+        self.image_constraints = image_constraints
         self.converged_error = converged_error
-        self.standing_damping = standing_damping
-        self.visual_term.stop_gain = stop_gain
-        self.restart_error = 2.0 * converged_error if restart_error is None else restart_error
-        self._features_port = self.DeclareVectorInputPort("features", 13)
         self.marker_size = marker_size
-        # Re-estimate Theta^0 at every sighting (PnP is sharper up close; its fixed point is
-        # psi = psi*), or once at the start as the thesis does (track_theta0=False).
-        self.track_theta0 = track_theta0
+        self.yaw_weight, self.track_theta0 = yaw_weight, track_theta0
+        self.standing_damping, self.standing_margin = standing_damping, standing_margin
+        self.stop_gain = stop_gain
+        self.restart_error = 2.0 * converged_error if restart_error is None else restart_error
+        self.zmp_tightening = zmp_tightening
+        self.owns_velocity, self.owns_yaw = owns_velocity, owns_yaw
+        self.slots = tuple(s for s, own in (("velocity", owns_velocity), ("yaw_target", owns_yaw),
+                                            ("zmp_constraint", zmp_tightening > 0.0)) if own)
+        self.relax_soft = zmp_tightening > 0.0 or standing_margin > 0.0
+        self._features_port = None
 
-    def get_features_input_port(self):
-        return self._features_port
+    # -- the MPC's terms and constraint sets ---------------------------------------------
+    def position_terms(self, params):
+        terms = []
+        if self.owns_velocity:  # the damping: eq. 3.14's velocity term against a zero reference
+            terms.append(VelocityTrackingTerm(params.velocity_weight))
+            if params.footstep_velocity_weight > 0.0:
+                terms.append(FootstepVelocityTerm(params.footstep_velocity_weight))
+        visual = VisualFeatureTerm(self.beta, self.cam, self.s_star)
+        visual.stop_gain = self.stop_gain
+        return terms + [visual, FinalStanceRestTerm(params.velocity_weight)]
 
-    def _measurement(self, context):
+    def constraint_sets(self, params):
+        step = max(1, int(round(params.step_period / params.sampling_period)))
+        # The ZMP constraint: with zmp_tightening > 0 the soles shrunk by that much from the
+        # second sample on (this piece owns the slot); the instantaneous lateral bound only if
+        # finite.
+        sets = [TightenedZmpSupportConstraint(self.zmp_tightening)] if self.zmp_tightening > 0 else []
+        sets.append(MeanVelocityLimit(self.vx_max, math.inf, step, 2 * step))
+        if math.isfinite(self.vy_max):
+            sets.append(ComVelocityLimit(math.inf, self.vy_max, soft=True))
+        if self.image_constraints:
+            sets.append(ImageVisibilityConstraint(self.cam))
+        sets.append(StandingMarginConstraint(self.standing_margin))
+        return sets
+
+    def declare(self, generator) -> None:
+        if self._features_port is not None:
+            raise ValueError(f"piece {self.name!r} already belongs to a generator")
+        self._features_port = generator.DeclareVectorInputPort("features", 13)
+
+    def initial_memory(self):
+        return ServoMemory()
+
+    # -- each tick ------------------------------------------------------------------------
+    def measurement(self, context):
+        """(s (4, 2), Z (4,), visible) from the ``features`` input."""
         f = np.asarray(self._features_port.Eval(context), float)
         return f[:8].reshape(4, 2), f[8:12], bool(f[12] > 0.5)
 
     def feature_error(self, context) -> float:
-        s, _, visible = self._measurement(context)
+        s, _, visible = self.measurement(context)
         return float(np.linalg.norm(s.reshape(-1) - self.s_star)) if visible else float("nan")
 
-    def mpc_extras(self, context) -> dict:
-        s, Z, visible = self._measurement(context)
-        st = self.generator_state(context)
-        from vbdrake.locomotion.gait import plan_state_at
-
-        cx, cy, th = plan_state_at(st, context.get_time())
-        c = self._com_state_port.Eval(context)
-        return {"features": {"s": s, "Z": Z, "com": np.array(c[:2]), "yaw": float(th[0]),
-                             "visible": visible}}
-
-    def yaw_target(self, context):
-        """Eq. 4.17's Theta^0 from the features alone: Theta^0 = theta_now + psi_now - psi*,
-        psi the bearing of the target's normal (PnP)."""
-        st = self.generator_state(context)
-        return st.user.get("theta0", st.theta_hat[0])
-
-    def tick_options(self, context, state) -> dict:
-        s, Z, visible = self._measurement(context)
-        t = context.get_time()
-        settled = "converged_at" in state.user and state.schedule.is_standing(t)
+    def tick(self, generator, context, inputs, memory: ServoMemory, activation) -> Contribution:
+        s, Z, visible = self.measurement(context)
+        st, t = inputs.state, inputs.t
+        p = generator.params
+        _, _, th = plan_state_at(st, t)
+        com = inputs.com_state
+        extras = {"features": {"s": s, "Z": Z, "com": np.array(com[:2]), "yaw": float(th[0]),
+                               "visible": visible}}
+        # Theta^0 as estimated before this tick (eq. 4.17), then re-estimated below.
+        yaw_target = memory.theta0 if memory.theta0 is not None else st.theta_hat[0]
+        mem = dc.replace(memory)
+        settled = mem.converged_at is not None and st.schedule.is_standing(t)
         # Theta^0 is held once stopped: re-estimated from images a period old, the yaw QP
         # chasing it in the double support starts a +-0.01 rad oscillation.
         if (visible and self.marker_size and not settled
-                and (self.track_theta0 or "theta0" not in state.user)):
+                and (self.track_theta0 or mem.theta0 is None)):
             psi, psi_star = (marker_bearing(s, self.marker_size, self.cam),
                              marker_bearing(self.s_star.reshape(4, 2), self.marker_size, self.cam))
             if psi is not None and psi_star is not None:
-                state.user["theta0"] = float(state.theta_hat[0] + math.remainder(psi - psi_star, 2 * math.pi))
+                mem.theta0 = float(st.theta_hat[0] + math.remainder(psi - psi_star, 2 * math.pi))
         err = float(np.linalg.norm(s.reshape(-1) - self.s_star))
         if visible and err < self.converged_error:
-            state.user["converged_at"] = state.user.get("converged_at", t)
+            if mem.converged_at is None:
+                mem.converged_at = t
         elif visible and settled and err >= self.restart_error:
             # Stopped, at rest, and the error well above the threshold again (a push, the
             # target moved): servo again. Not for an error just above the threshold, which
             # the lean within the stance (below) is there to take up.
-            c = self._com_state_port.Eval(context)
-            if math.hypot(c[3], c[4]) < 0.01:
-                del state.user["converged_at"]
-                state.user["resumed"] = state.user.get("resumed", 0) + 1
-        converged = "converged_at" in state.user
-        walk = visible and not converged
-        # Servoing: the visual term (ramped in at the start) and the light damping.
-        # Converged, the stop's steps: only the error of the final stance, the camera over
-        # the middle of the last two footsteps, where the CoM comes to rest, weighted as a
-        # terminal cost (VisualFeatureTerm.stopping, stop_gain): the last footsteps are
-        # placed where the robot, standing, sees the desired features; the CoM is not damped
-        # during those steps (the damping's price, a wider last step, left the robot 4 cm
-        # short) but brought to rest after the last landing (FinalStanceRestTerm). Standing
-        # after the stop: the visual term leans the CoM within the stance to
-        # take up what the footsteps left, the velocity term damps it, and the ZMP is held
+            if math.hypot(com[3], com[4]) < 0.01:
+                mem.converged_at = None
+                mem.resumed += 1
+        converged = mem.converged_at is not None
+        # Servoing: the visual term (ramped in from the piece's activation) and the light
+        # damping. Converged, the stop's steps: only the error of the final stance, the camera
+        # over the middle of the last two footsteps, where the CoM comes to rest, weighted as
+        # a terminal cost (VisualFeatureTerm under the ``stopping`` flag, stop_gain): the last
+        # footsteps are placed where the robot, standing, sees the desired features; the CoM
+        # is not damped during those steps (the damping's price, a wider last step, left the
+        # robot 4 cm short) but brought to rest after the last landing (FinalStanceRestTerm).
+        # Standing after the stop: the visual term leans the CoM within the stance to take up
+        # what the footsteps left, the velocity term damps it, and the ZMP is held
         # standing_margin further inside the support polygon from the second sample on
-        # (StandingMarginConstraint): without that margin the visual term pulled the CoM to
-        # the edge of the polygon, towards a goal outside it, until it tipped
-        # (vs-rotation --set duration=40 fell at 35 s). Lost: the velocity term stops the
-        # robot.
-        standing = converged and state.schedule.is_standing(t)
-        self.visual_term.stopping = self.rest_term.stopping = converged and not standing
-        self.standing_margin.active = standing
-        self.visual_term.weight = self.beta * min(1.0, t / self.ramp) if visible else 0.0
-        self.velocity_term.weight = (self.params.velocity_weight if not visible else
-                                     self.standing_damping if standing else
-                                     0.0 if converged else self.damping)
-        hint = (ibvs_planar_velocity(s, Z, self.s_star.reshape(4, 2), self.cam, 1.0)[1]
-                if visible else 0.0)
-        return {"walk": walk, "lateral_hint": hint}
+        # (StandingMarginConstraint under the ``standing`` flag): without that margin the
+        # visual term pulled the CoM to the edge of the polygon, towards a goal outside it,
+        # until it tipped (vs-rotation --set duration=40 fell at 35 s). Lost: the velocity
+        # term stops the robot.
+        standing = converged and st.schedule.is_standing(t)
+        ramp = min(1.0, (t - activation.since) / self.ramp) if self.ramp > 0 else 1.0
+        weights = {"visual_features": self.beta * ramp if visible else 0.0}
+        c = Contribution(extras=extras, weights=weights, memory=mem,
+                         flags={"stopping": converged and not standing, "standing": standing})
+        if self.owns_velocity:
+            weights["velocity"] = (p.velocity_weight if not visible else
+                                   self.standing_damping if standing else
+                                   0.0 if converged else self.damping)
+            c.walk = visible and not converged
+            c.lateral_hint = (ibvs_planar_velocity(s, Z, self.s_star.reshape(4, 2), self.cam,
+                                                   1.0)[1] if visible else 0.0)
+        if self.owns_yaw:
+            c.yaw_target = yaw_target
+            weights["yaw_rate"] = 0.1 * p.yaw_rate_weight
+            weights["yaw_angle"] = self.yaw_weight
+        return c
 
 
 class DecoupledVisualServo(LeafSystem):
@@ -256,10 +289,24 @@ class DecoupledVisualServo(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("reference_velocity", 3, self._calc,
                                      prerequisites_of_calc={self.xd_ticket()})
-        self.converged_at = None
-        self.resumed = 0
+        # The record: when it last converged (NaN: not yet) and how often it resumed.
+        self._record = self.DeclareDiscreteState(np.array([math.nan, 0.0]))
+
+    def converged_at(self, context) -> float | None:
+        """The time the error last fell below the threshold, or None."""
+        t = float(context.get_discrete_state(self._record).get_value()[0])
+        return None if math.isnan(t) else t
+
+    def resumed(self, context) -> int:
+        """How often servoing resumed after a stop."""
+        return int(context.get_discrete_state(self._record).get_value()[1])
 
     def _update(self, context, discrete_state):
+        record = context.get_discrete_state(self._record).get_value().copy()
+        self._update_servo(context, discrete_state, record)
+        discrete_state.get_mutable_vector(self._record).SetFromVector(record)
+
+    def _update_servo(self, context, discrete_state, record):
         x = context.get_discrete_state(self._state).get_value().copy()
         f = np.asarray(self._features.Eval(context), float)
         s, Z, visible = f[:8].reshape(4, 2), f[8:12], f[12] > 0.5
@@ -274,7 +321,7 @@ class DecoupledVisualServo(LeafSystem):
             if standing and math.hypot(c[3], c[4]) < 0.01:
                 x[:] = 0.0  # servo again: no reference, no sway integral, not converged
                 done, count = False, 0
-                self.resumed += 1
+                record[1] += 1
         if not visible or done:
             x[0:3] = 0.0
             discrete_state.get_mutable_vector(self._state).SetFromVector(x)
@@ -296,7 +343,7 @@ class DecoupledVisualServo(LeafSystem):
         if np.linalg.norm(err) < self.converged_error:
             x[0:3] = 0.0
             x[-1] = 1.0
-            self.converged_at = context.get_time()
+            record[0] = context.get_time()
             discrete_state.get_mutable_vector(self._state).SetFromVector(x)
             return
         v = ibvs_planar_velocity(s, Z, self.s_star, self.cam, self.gain, correction=I - E,
