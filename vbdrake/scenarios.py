@@ -20,6 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from vbdrake import resources
 from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import WalkingParameters
 from vbdrake.control.config import HumanoidConfig
@@ -28,7 +29,7 @@ from vbdrake.vision.config import ReconstructionConfig
 from vbdrake.vision.servo_config import ServoConfig
 from vbdrake.terrain.config import RoughTerrainConfig
 
-DIAGRAMS_DIR = Path(__file__).resolve().parent.parent / "diagrams"
+DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
 
 
 @dc.dataclass

@@ -57,11 +57,12 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction
 
+from vbdrake import resources
 from vbdrake.parameters import CameraParameters, FootGeometry
 
 MODEL_NAME = "vbdrake_humanoid"
 PACKAGE_NAME = "vbdrake_models"
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+MODELS_DIR = resources.models_dir()  # the root of package://vbdrake_models
 SDF_RELATIVE_PATH = "humanoid/vbdrake_humanoid.sdf"
 SDF_PATH = MODELS_DIR / SDF_RELATIVE_PATH
 SDF_URL = f"package://{PACKAGE_NAME}/{SDF_RELATIVE_PATH}"
@@ -522,7 +523,8 @@ def write_humanoid_sdf(path: str | Path | None = None, foot: FootGeometry | None
 
 
 def add_package(parser) -> None:
-    """Make ``package://vbdrake_models/...`` resolve to models/ (offline)."""
+    """Make ``package://vbdrake_models/...`` resolve to models/ (offline; the installed
+    package's or the checkout's, resources.models_dir())."""
     package_map = parser.package_map()
     if not package_map.Contains(PACKAGE_NAME):
         package_map.Add(PACKAGE_NAME, str(MODELS_DIR))

@@ -21,9 +21,10 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from vbdrake import resources
 from vbdrake.parameters import CameraParameters
 
-TARGETS_DIR = Path(__file__).resolve().parents[2] / "models" / "targets"
+TARGETS_DIR = resources.targets_dir()
 DICTIONARY = cv2.aruco.DICT_4X4_50
 
 

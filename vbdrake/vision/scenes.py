@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vbdrake import resources
 from vbdrake.vision.config import ReconstructionConfig, SceneObject
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "models" / "scenes"
+SCENES_DIR = resources.scenes_dir()
 FLOOR_OBJ = SCENES_DIR / "floor.obj"
 FLOOR_TILE = 0.5  # m, one texture repeat on the floor
 FLOOR_SIZE = (8.0, 5.0)  # m, the floor of every scene (x from -1 to 7, y from -2.5 to 2.5)
