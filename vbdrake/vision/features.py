@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import os
 import time
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from vbdrake import resources
 from vbdrake.parameters import CameraParameters
 
-TARGETS_DIR = resources.targets_dir()
+TARGETS_DIR = resources.targets_dir()  # the committed poster textures (read only)
 DICTIONARY = cv2.aruco.DICT_4X4_50
 
 
@@ -57,18 +58,30 @@ class PosterConfig:
                          c + h * right - h * up, c - h * right - h * up])
 
 
+def make_marker_texture(poster: PosterConfig, pixels: int = 512) -> np.ndarray:
+    """The poster's texture: the marker on white, uint8 (pixels, pixels)."""
+    dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARY)
+    m = int(round(pixels * poster.marker_fraction))
+    marker = cv2.aruco.generateImageMarker(dictionary, poster.marker_id, m)
+    img = np.full((pixels, pixels), 255, np.uint8)
+    o = (pixels - m) // 2
+    img[o:o + m, o:o + m] = marker
+    return img
+
+
 def marker_texture(poster: PosterConfig, pixels: int = 512) -> Path:
-    """The poster's texture (the marker on white), made by the project, cached in models/."""
-    TARGETS_DIR.mkdir(parents=True, exist_ok=True)
-    path = TARGETS_DIR / f"aruco4x4_{poster.marker_id}_{poster.marker_fraction:.2f}_{pixels}.png"
-    if not path.exists():
-        dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARY)
-        m = int(round(pixels * poster.marker_fraction))
-        marker = cv2.aruco.generateImageMarker(dictionary, poster.marker_id, m)
-        img = np.full((pixels, pixels), 255, np.uint8)
-        o = (pixels - m) // 2
-        img[o:o + m, o:o + m] = marker
-        cv2.imwrite(str(path), img)
+    """The PNG of the poster's texture: the committed one in models/targets (the default
+    poster's), else made once in the user cache (``resources.cache_dir("targets")``), never in
+    the installed package."""
+    name = f"aruco4x4_{poster.marker_id}_{poster.marker_fraction:.2f}_{pixels}.png"
+    if (TARGETS_DIR / name).exists():
+        return TARGETS_DIR / name
+    path = resources.cache_dir("targets") / name
+    if not path.exists():  # written aside then renamed: parallel runs never read half a file
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.png")
+        if not cv2.imwrite(str(tmp), make_marker_texture(poster, pixels)):
+            raise OSError(f"could not write {tmp}")
+        os.replace(tmp, path)
     return path
 
 
