@@ -510,10 +510,10 @@ def humanoid_sdf(foot: FootGeometry | None = None) -> str:
 
 
 def write_humanoid_sdf(path: str | Path | None = None, foot: FootGeometry | None = None) -> str:
-    """Write the humanoid's SDFormat to ``path`` (the committed models/ file by default) and
-    return the text."""
+    """Write the humanoid's SDFormat to ``path`` (by default the committed file, in the
+    checkout's models/: never into an installed package) and return the text."""
     text = humanoid_sdf(foot)
-    path = SDF_PATH if path is None else Path(path)
+    path = resources.checkout_models_dir() / SDF_RELATIVE_PATH if path is None else Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     return text
@@ -586,4 +586,4 @@ def set_standing_pose(plant, context, x: float = 0.0, y: float = 0.0, yaw: float
 
 if __name__ == "__main__":
     write_humanoid_sdf()
-    print(f"wrote {SDF_PATH}")
+    print(f"wrote {resources.checkout_models_dir() / SDF_RELATIVE_PATH}")

@@ -80,9 +80,14 @@ def floor_obj(size=FLOOR_SIZE, center=FLOOR_CENTER, tile: float = FLOOR_TILE) ->
     return "\n".join(lines + faces) + "\n"
 
 
-def write_scene_assets(directory: Path = SCENES_DIR) -> list[Path]:
+def write_scene_assets(directory: Path | None = None) -> list[Path]:
+    """Write the textures and the floor OBJ and MTL to ``directory`` (by default the
+    checkout's models/scenes, the committed files)."""
     import cv2
 
+    if directory is None:
+        directory = resources.checkout_models_dir() / "scenes"
+    directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     out = []
     for name, (n, seed, mean, contrast) in TEXTURES.items():
