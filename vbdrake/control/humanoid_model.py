@@ -57,11 +57,12 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction
 
+from vbdrake import resources
 from vbdrake.parameters import CameraParameters, FootGeometry
 
 MODEL_NAME = "vbdrake_humanoid"
 PACKAGE_NAME = "vbdrake_models"
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+MODELS_DIR = resources.models_dir()  # the root of package://vbdrake_models
 SDF_RELATIVE_PATH = "humanoid/vbdrake_humanoid.sdf"
 SDF_PATH = MODELS_DIR / SDF_RELATIVE_PATH
 SDF_URL = f"package://{PACKAGE_NAME}/{SDF_RELATIVE_PATH}"
@@ -509,10 +510,10 @@ def humanoid_sdf(foot: FootGeometry | None = None) -> str:
 
 
 def write_humanoid_sdf(path: str | Path | None = None, foot: FootGeometry | None = None) -> str:
-    """Write the humanoid's SDFormat to ``path`` (the committed models/ file by default) and
-    return the text."""
+    """Write the humanoid's SDFormat to ``path`` (by default the committed file, in the
+    checkout's models/: never into an installed package) and return the text."""
     text = humanoid_sdf(foot)
-    path = SDF_PATH if path is None else Path(path)
+    path = resources.checkout_models_dir() / SDF_RELATIVE_PATH if path is None else Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     return text
@@ -522,7 +523,8 @@ def write_humanoid_sdf(path: str | Path | None = None, foot: FootGeometry | None
 
 
 def add_package(parser) -> None:
-    """Make ``package://vbdrake_models/...`` resolve to models/ (offline)."""
+    """Make ``package://vbdrake_models/...`` resolve to models/ (offline; the installed
+    package's or the checkout's, resources.models_dir())."""
     package_map = parser.package_map()
     if not package_map.Contains(PACKAGE_NAME):
         package_map.Add(PACKAGE_NAME, str(MODELS_DIR))
@@ -584,4 +586,4 @@ def set_standing_pose(plant, context, x: float = 0.0, y: float = 0.0, yaw: float
 
 if __name__ == "__main__":
     write_humanoid_sdf()
-    print(f"wrote {SDF_PATH}")
+    print(f"wrote {resources.checkout_models_dir() / SDF_RELATIVE_PATH}")

@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vbdrake import resources
 from vbdrake.vision.config import ReconstructionConfig, SceneObject
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "models" / "scenes"
+SCENES_DIR = resources.scenes_dir()
 FLOOR_OBJ = SCENES_DIR / "floor.obj"
 FLOOR_TILE = 0.5  # m, one texture repeat on the floor
 FLOOR_SIZE = (8.0, 5.0)  # m, the floor of every scene (x from -1 to 7, y from -2.5 to 2.5)
@@ -79,9 +80,14 @@ def floor_obj(size=FLOOR_SIZE, center=FLOOR_CENTER, tile: float = FLOOR_TILE) ->
     return "\n".join(lines + faces) + "\n"
 
 
-def write_scene_assets(directory: Path = SCENES_DIR) -> list[Path]:
+def write_scene_assets(directory: Path | None = None) -> list[Path]:
+    """Write the textures and the floor OBJ and MTL to ``directory`` (by default the
+    checkout's models/scenes, the committed files)."""
     import cv2
 
+    if directory is None:
+        directory = resources.checkout_models_dir() / "scenes"
+    directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     out = []
     for name, (n, seed, mean, contrast) in TEXTURES.items():
