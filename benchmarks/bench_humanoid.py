@@ -130,7 +130,7 @@ def breakdown(duration: float, period: float) -> None:
     patch(cs.FootForceEstimator, "FootForceEstimator",
           ["_calc_summary", "_calc_forces", "_calc_cop", "_calc_other"])
     patch(ce.SolePoses, "SolePoses", ["_calc"])
-    patch(ce.PelvisPush, "PelvisPush", ["_calc", "_calc_vec"])
+    patch(ce.PelvisPush, "PelvisPush", ["_calc"])
     patch(ls.WalkingPatternGenerator, "WalkingPatternGenerator",
           ["_update", "_calc_com", "_calc_zmp", "_calc_yaw", "_calc_phase", "_calc_left",
            "_calc_right", "_calc_swing", "_calc_support_pose", "_calc_footsteps"])

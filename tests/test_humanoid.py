@@ -293,29 +293,33 @@ def test_binding_friction_goes_to_daqp_and_forces_stay_in_the_cones(robot):
 
 
 def test_pelvis_push_follows_the_schedule():
+    """The scenario's push schedule (the source the humanoid loop feeds the station's
+    ``applied_force``) through PelvisPush: the force on the pelvis, from each of its times on
+    (the push lasts from 0.0123 s to 0.0173 s)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder as Builder
 
     from vbdrake.control.experiment import PelvisPush
+    from vbdrake.scenarios import push_schedule, zoh_source
 
     plant, _ = AddMultibodyPlantSceneGraph(Builder(), 0.001)
     hm.add_humanoid(plant)
     plant.Finalize()
     s = load_scenario("humanoid-push", ["pushes=[{t: 0.0123, duration: 0.005, force: [3, -40]}]"])
     b = Builder()
-    push = b.AddSystem(PelvisPush(plant, s))
+    source = b.AddSystem(zoh_source(*push_schedule(s)))
+    push = b.AddSystem(PelvisPush(plant))
+    b.Connect(source.get_output_port(), push.GetInputPort("force"))
     sim = Simulator(b.Build())
     sim.Initialize()
     c = push.GetMyContextFromRoot(sim.get_context())
-    # Both outputs are the schedule at the context's time, from each of its times on (the
-    # push lasts from 0.0123 s to 0.0173 s).
     for t, expected in [(0.01, (0.0, 0.0)), (0.0123, (3.0, -40.0)), (0.017, (3.0, -40.0)),
                         (0.0173, (0.0, 0.0)), (0.03, (0.0, 0.0))]:
         sim.AdvanceTo(t)
-        F = push.GetOutputPort("spatial_forces").Eval(c)[0].F_Bq_W.translational()
-        vec = push.GetOutputPort("force").Eval(c)
-        assert tuple(vec) == expected == tuple(push.force_at(t))
-        np.testing.assert_array_equal(F, [*expected, 0.0])
+        F = push.GetOutputPort("spatial_forces").Eval(c)[0]
+        assert F.body_index == plant.GetBodyByName(hm.PELVIS).index()
+        np.testing.assert_array_equal(F.F_Bq_W.translational(), [*expected, 0.0])
+        np.testing.assert_array_equal(F.F_Bq_W.rotational(), np.zeros(3))
 
 
 def test_scalar_rotation_helpers_match_their_matrix_forms():

@@ -238,7 +238,7 @@ class BuiltDiagram:
 ReducedDiagram = BuiltDiagram  # the reduced diagram's name in the tutorial and older code
 
 
-def _zoh_source(times, values):
+def zoh_source(times, values):
     """A TrajectorySource holding ``values[i]`` from ``times[i]`` on."""
     times = list(times)
     values = [np.asarray(v, float) for v in values]
@@ -298,30 +298,34 @@ def build_reduced_diagram(scenario: Scenario, meshcat=None, generator=None,
     more systems (``built.systems`` holds the sources by name); it may set the hooks of the
     returned :class:`BuiltDiagram`.
     """
+    from vbdrake.stations import MakeReducedStation
+
     builder = DiagramBuilder()
     params = scenario.walking
     gen = generator or WalkingPatternGenerator(
         params, initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw,
         closed_loop=scenario.closed_loop)
     builder.AddNamedSystem("pattern_generator", gen)
-    plant = builder.AddNamedSystem(
-        "cart_table", CartTablePlant(params, scenario.control_period, scenario.initial_com))
+    station = MakeReducedStation(params, time_step=scenario.control_period,
+                                 initial_com_xy=scenario.initial_com)
+    plant = builder.AddNamedSystem("station", station.diagram)
     sched = scenario.command_schedule()
-    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
-                                                                   [v for _, v in sched]))
+    ref = builder.AddNamedSystem("reference_velocity", zoh_source([t for t, _ in sched],
+                                                                  [v for _, v in sched]))
     pt, pf = push_schedule(scenario)
-    push = builder.AddNamedSystem("push", _zoh_source(pt, pf))
+    push = builder.AddNamedSystem("push", zoh_source(pt, pf))
     if connect_reference:  # else ``customize`` drives the reference (a visual servo)
         builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
     builder.Connect(plant.GetOutputPort("com_state"), gen.get_com_state_input_port())
-    builder.Connect(gen.GetOutputPort("zmp_reference"), plant.get_zmp_input_port())
-    builder.Connect(push.get_output_port(), plant.get_external_force_input_port())
+    builder.Connect(gen.GetOutputPort("zmp_reference"), plant.GetInputPort("zmp_reference"))
+    builder.Connect(push.get_output_port(), plant.GetInputPort("applied_force"))
 
     loggers = standard_loggers(builder, scenario.control_period, plant.GetOutputPort("com_state"),
                                plant.GetOutputPort("zmp"), gen, ref.get_output_port(),
                                push.get_output_port())
     built = BuiltDiagram(None, gen, plant, loggers,
-                         systems={"reference_velocity": ref, "push": push, "builder": builder},
+                         systems={"reference_velocity": ref, "push": push, "builder": builder,
+                                  "station": station},
                          reference_connected=connect_reference)
     if customize is not None:
         customize(builder, built)

@@ -9,66 +9,38 @@ Meshcat (robot, contact forces, the walking overlay) when given.
 
 from __future__ import annotations
 
-import bisect
 import math
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import (
-    AddMultibodyPlant,
-    ExternallyAppliedSpatialForce,
-    MultibodyPlantConfig,
-)
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from vbdrake.control import humanoid_model as hm
-from vbdrake.control.systems import (
-    CenterOfMassEstimator,
-    FootForceEstimator,
-    WholeBodyController,
-)
 from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.scenarios import BuiltDiagram, _zoh_source, push_schedule, standard_loggers
+from vbdrake.scenarios import BuiltDiagram, push_schedule, standard_loggers, zoh_source
 
 
 class PelvisPush(LeafSystem):
-    """The scenario's pushes as an ExternallyAppliedSpatialForce on the pelvis (world).
+    """A force (fx, fy) in N, world, on the pelvis as the plant's ExternallyAppliedSpatialForce
+    list (the humanoid station's ``applied_force`` input; zero when unconnected)."""
 
-    Both outputs are the schedule at the context's time (the plant reads the force list at
-    every step: one list per piece of the schedule, built once)."""
-
-    def __init__(self, plant, scenario):
+    def __init__(self, plant):
         super().__init__()
         self._body = plant.GetBodyByName(hm.PELVIS).index()
-        times, self._forces = push_schedule(scenario)
-        self._times = [float(t) for t in times]
-        self._lists = [self._force_list(f) for f in self._forces]
+        self._force = self.DeclareVectorInputPort("force", 2)
         self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc,
-            prerequisites_of_calc={self.time_ticket()})
-        self.DeclareVectorOutputPort("force", 2, self._calc_vec,
-                                     prerequisites_of_calc={self.time_ticket()})
+            "spatial_forces", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc)
 
-    def _force_list(self, f):
+    def _calc(self, context, out):
+        f = self._force.Eval(context) if self._force.HasValue(context) else np.zeros(2)
         F = ExternallyAppliedSpatialForce()
         F.body_index = self._body
         F.p_BoBq_B = np.zeros(3)
         F.F_Bq_W = SpatialForce(np.zeros(3), np.array([f[0], f[1], 0.0]))
-        return [F]
-
-    def _piece(self, t: float) -> int:
-        return max(bisect.bisect_right(self._times, t) - 1, 0)
-
-    def force_at(self, t: float) -> np.ndarray:
-        return self._forces[self._piece(t)]
-
-    def _calc(self, context, out):
-        out.set_value(self._lists[self._piece(context.get_time())])
-
-    def _calc_vec(self, context, out):
-        out.SetFromVector(self._forces[self._piece(context.get_time())])
+        out.set_value([F])
 
 
 SOLE_POSE_FIELDS = ("x", "y", "z", "yaw", "roll", "pitch")  # per foot, in SolePoses' output
@@ -117,58 +89,57 @@ class SolePoses(LeafSystem):
         out.SetFromVector(vals)
 
 
-def add_humanoid_loop(builder, plant, scenario, gen, nominal_q, schedule=None, **more_logs):
-    """The closed loop around a finalized humanoid ``plant``: the CoM estimator feeding the
-    pattern generator ``gen`` (already in ``builder``), the WholeBodyController on its
-    references (foot tilts included), the foot-force estimator (its early contacts), the
-    measured sole poses, the pelvis push and the reference velocity (``schedule`` [(t, v)], by
+def add_humanoid_loop(builder, station_system, scenario, gen, schedule=None, **more_logs):
+    """The closed loop around a humanoid station (:func:`~vbdrake.stations.MakeHumanoidStation`,
+    added to ``builder`` as ``station_system``): its estimated CoM feeding the pattern generator
+    ``gen`` (already in ``builder``), the generator's references driving its whole-body
+    controller, the pushes on its pelvis and the reference velocity (``schedule`` [(t, v)], by
     default the scenario's commands); the standard loggers plus ``more_logs``. Returns
-    (systems by name, loggers)."""
-    params = scenario.walking
-    wbc = builder.AddNamedSystem("whole_body_controller", WholeBodyController(
-        plant, params.foot, control_period=scenario.humanoid.controller_period,
-        nominal_q=nominal_q))
-    com_est = builder.AddNamedSystem("com_estimator", CenterOfMassEstimator(plant))
-    ffe = builder.AddNamedSystem("foot_forces", FootForceEstimator(plant))
-    soles = builder.AddNamedSystem("sole_poses", SolePoses(plant))
-    push = builder.AddNamedSystem("push", PelvisPush(plant, scenario))
+    (sources by name, loggers)."""
     sched = scenario.command_schedule() if schedule is None else schedule
-    ref = builder.AddNamedSystem("reference_velocity", _zoh_source([t for t, _ in sched],
-                                                                   [v for _, v in sched]))
-    state = plant.get_state_output_port()
-    builder.Connect(state, com_est.get_input_port())
-    builder.Connect(state, soles.get_input_port())
-    builder.Connect(state, wbc.GetInputPort("estimated_state"))
-    builder.Connect(plant.get_contact_results_output_port(), ffe.get_input_port())
+    ref = builder.AddNamedSystem("reference_velocity", zoh_source([t for t, _ in sched],
+                                                                  [v for _, v in sched]))
+    pt, pf = push_schedule(scenario)
+    push = builder.AddNamedSystem("push", zoh_source(pt, pf))
     builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(com_est.get_output_port(), gen.get_com_state_input_port())
+    builder.Connect(station_system.GetOutputPort("com_state"), gen.get_com_state_input_port())
     for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference",
                  "foot_tilts"):
-        builder.Connect(gen.GetOutputPort(name), wbc.GetInputPort(name))
-    builder.Connect(ffe.GetOutputPort("foot_normal_forces"), wbc.GetInputPort("foot_normal_forces"))
-    builder.Connect(wbc.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    builder.Connect(push.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+        builder.Connect(gen.GetOutputPort(name), station_system.GetInputPort(name))
+    builder.Connect(push.get_output_port(), station_system.GetInputPort("applied_force"))
+    out = station_system.GetOutputPort
     loggers = standard_loggers(
-        builder, scenario.control_period, com_est.get_output_port(), ffe.GetOutputPort("cop"),
-        gen, ref.get_output_port(), push.GetOutputPort("force"),
-        soles=soles.get_output_port(), fn=ffe.GetOutputPort("foot_normal_forces"),
-        u=wbc.GetOutputPort("actuation"), other=ffe.GetOutputPort("other_contact"), **more_logs)
-    systems = {"wbc": wbc, "com_estimator": com_est, "foot_forces": ffe, "sole_poses": soles,
-               "push": push, "reference_velocity": ref}
-    return systems, loggers
+        builder, scenario.control_period, out("com_state"), out("zmp"), gen,
+        ref.get_output_port(), push.get_output_port(), soles=out("sole_poses"),
+        fn=out("foot_normal_forces"), u=out("actuation"), other=out("other_contact"),
+        **more_logs)
+    return {"reference_velocity": ref, "push": push}, loggers
 
 
-def add_humanoid_meshcat(builder, plant, scene_graph, meshcat, contacts: bool = True) -> None:
-    """The robot and the scene (illustration geometry) and, with ``contacts``, the contact
-    forces, in Meshcat."""
+def add_humanoid_meshcat(builder, station_system, meshcat, contacts: bool = True) -> None:
+    """The robot and the scene (illustration geometry) of a humanoid station and, with
+    ``contacts``, the contact forces, in Meshcat."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
     from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 
-    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+    query = station_system.GetOutputPort("query_object")
+    MeshcatVisualizer.AddToBuilder(builder, query, meshcat,
                                    MeshcatVisualizerParams(role=Role.kIllustration))
     if contacts:
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat,
+        ContactVisualizer.AddToBuilder(builder, station_system.GetOutputPort("contact_results"),
+                                       query, meshcat,
                                        ContactVisualizerParams(newtons_per_meter=600.0))
+
+
+def humanoid_station(scenario, *, cameras=(), add_scene=None, posture=None):
+    """The scenario's humanoid station (:func:`~vbdrake.stations.MakeHumanoidStation`)."""
+    from vbdrake.stations import MakeHumanoidStation
+
+    return MakeHumanoidStation(
+        scenario.walking, plant_time_step=scenario.humanoid.plant_time_step,
+        controller_period=scenario.humanoid.controller_period,
+        initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw, posture=posture,
+        cameras=cameras, add_scene=add_scene)
 
 
 def humanoid_columns(loggers, context) -> dict:
@@ -191,28 +162,20 @@ def humanoid_columns(loggers, context) -> dict:
 def build(scenario, meshcat=None) -> BuiltDiagram:
     params = scenario.walking
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=scenario.humanoid.plant_time_step,
-                             discrete_contact_approximation="lagged"), builder)
-    hm.add_humanoid(plant)
-    hm.add_ground(plant)
-    plant.Finalize()
-    plant.set_name("plant")
-    ctx0 = plant.CreateDefaultContext()
-    hm.set_standing_pose(plant, ctx0, *scenario.initial_com, scenario.initial_yaw)
-    q0 = plant.GetPositions(ctx0)
-    com0 = plant.CalcCenterOfMassPositionInWorld(ctx0)
-
+    station = humanoid_station(scenario)
+    station_system = builder.AddNamedSystem("station", station.diagram)
+    plant = station.plant
     gen = builder.AddNamedSystem("pattern_generator", WalkingPatternGenerator(
         params, initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw))
-    systems, loggers = add_humanoid_loop(builder, plant, scenario, gen, q0)
+    _, loggers = add_humanoid_loop(builder, station_system, scenario, gen)
     if meshcat is not None:
-        add_humanoid_meshcat(builder, plant, scene_graph, meshcat)
+        add_humanoid_meshcat(builder, station_system, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'humanoid'}")
 
-    built = BuiltDiagram(diagram, gen, systems["com_estimator"], loggers,
-                         systems={"plant": plant, "wbc": systems["wbc"], "q0": q0, "com0": com0})
+    built = BuiltDiagram(diagram, gen, station_system, loggers,
+                         systems={"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0,
+                                  "com0": station.com0, "station": station})
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),

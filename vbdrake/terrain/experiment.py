@@ -83,45 +83,34 @@ def true_height(boxes, x, y) -> np.ndarray:
     return z
 
 
-def add_head_cameras(builder, plant, scene_graph, intr: st.Intrinsics):
-    """Two RgbdSensors on the humanoid's head at its camera frames (rectified by
-    construction: same orientation, the baseline along the image x axis)."""
-    from vbdrake.vision.head import add_body_cameras
-
-    sensors = add_body_cameras(builder, plant, scene_graph, intr.camera_info(),
-                               {"left_camera": hm.LEFT_CAMERA, "right_camera": hm.RIGHT_CAMERA})
-    return [sensors["left_camera"], sensors["right_camera"]]
-
-
 def build(scenario, meshcat=None) -> BuiltDiagram:
-    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.framework import DiagramBuilder
 
     from vbdrake.control.experiment import (
         add_humanoid_loop,
         add_humanoid_meshcat,
         humanoid_columns,
+        humanoid_station,
     )
     from vbdrake.locomotion.pieces import VelocityPiece
     from vbdrake.locomotion.systems import WalkingPatternGenerator
-    from vbdrake.terrain.systems import CameraPoses, FootholdPiece, ToeStubMonitor
+    from vbdrake.stations import CameraMount
+    from vbdrake.terrain.systems import FootholdPiece, ToeStubMonitor
 
     rough, cfg, params = scenario.rough, scenario.reconstruction, scenario.walking
     rough.validate()
     cfg.validate()
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=scenario.humanoid.plant_time_step,
-                             discrete_contact_approximation="lagged"), builder)
-    hm.add_humanoid(plant)
-    boxes = add_terrain(plant, scene_graph, cfg)
-    plant.Finalize()
-    plant.set_name("plant")
+    intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
+    cameras = ([CameraMount("left_camera", intr.camera_info(), frame=hm.LEFT_CAMERA),
+                CameraMount("right_camera", intr.camera_info(), frame=hm.RIGHT_CAMERA)]
+               if rough.perception else [])
+    boxes = []
     q_posture = posture(scenario)
-    ctx0 = plant.CreateDefaultContext()
-    hm.set_standing_pose(plant, ctx0, *scenario.initial_com, scenario.initial_yaw, posture=q_posture)
-    q0 = plant.GetPositions(ctx0)
+    station = humanoid_station(scenario, cameras=cameras, posture=q_posture,
+                               add_scene=lambda plant, sg: boxes.extend(add_terrain(plant, sg, cfg)))
+    station_system = builder.AddNamedSystem("station", station.diagram)
+    plant, scene_graph = station.plant, station.scene_graph
 
     common = dict(initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
     pieces = [VelocityPiece()]
@@ -131,43 +120,42 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
                                     height_bias=rough.map_height_bias))
     gen = WalkingPatternGenerator(params, pieces=pieces, **common)
     gen = builder.AddNamedSystem("pattern_generator", gen)
-    loop, loggers = add_humanoid_loop(builder, plant, scenario, gen, q0)
-    wbc = loop["wbc"]
+    _, loggers = add_humanoid_loop(builder, station_system, scenario, gen)
     stubs = builder.AddNamedSystem("toe_stubs", ToeStubMonitor(plant, scene_graph))
-    builder.Connect(plant.get_contact_results_output_port(), stubs.get_input_port())
-    state = plant.get_state_output_port()
+    builder.Connect(station_system.GetOutputPort("contact_results"), stubs.get_input_port())
 
-    systems = {"plant": plant, "wbc": wbc, "q0": q0, "boxes": boxes, "stubs": stubs,
-               "scene_graph": scene_graph}
+    systems = {"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0, "boxes": boxes,
+               "stubs": stubs, "scene_graph": scene_graph, "station": station}
     if rough.perception:
         from vbdrake.vision.reconstruction_systems import StereoDepth, TsdfEstimator
 
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-        intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
-        left, right = add_head_cameras(builder, plant, scene_graph, intr)
         period = cfg.camera_period
         offset = 0.4 * scenario.humanoid.plant_time_step  # between two plant steps
         stereo = builder.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
                                                                     seed=scenario.seed))
-        builder.Connect(left.color_image_output_port(), stereo.GetInputPort("left_image"))
-        builder.Connect(right.color_image_output_port(), stereo.GetInputPort("right_image"))
-        cam = builder.AddNamedSystem("camera_odometry", CameraPoses(plant))
-        builder.Connect(state, cam.get_input_port())
+        builder.Connect(station_system.GetOutputPort("left_camera_rgb"),
+                        stereo.GetInputPort("left_image"))
+        builder.Connect(station_system.GetOutputPort("right_camera_rgb"),
+                        stereo.GetInputPort("right_image"))
+        # the robot's kinematic odometry of its left camera: the TSDF's ICP prior
+        odometry = station_system.GetOutputPort("X_WC_left_camera")
+        ctx0 = plant.CreateDefaultContext()
+        plant.SetPositions(ctx0, station.q0)
         X_WC0 = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(ctx0).GetAsMatrix4()
         est = builder.AddNamedSystem("tsdf_estimator", TsdfEstimator(
             cfg, intr, map_bounds(scenario), X_WC0, period, 1.5 * offset))
         builder.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
-        builder.Connect(cam.get_output_port(), est.GetInputPort("X_WC_odometry"))
+        builder.Connect(odometry, est.GetInputPort("X_WC_odometry"))
         builder.Connect(est.GetOutputPort("heightmap"), gen.GetInputPort("height_map"))
-        systems.update({"stereo": stereo, "estimator": est, "camera_odometry": cam,
-                        "left_camera": left, "right_camera": right,
-                        "camera_true_log": _log(builder, cam.get_output_port(), period,
-                                                "camera_true")})
+        systems.update({"stereo": stereo, "estimator": est,
+                        "left_camera": station.systems["left_camera"],
+                        "right_camera": station.systems["right_camera"],
+                        "camera_true_log": _log(builder, odometry, period, "camera_true")})
     if meshcat is not None:
-        add_humanoid_meshcat(builder, plant, scene_graph, meshcat)
+        add_humanoid_meshcat(builder, station_system, meshcat)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'rough'}")
-    built = BuiltDiagram(diagram, gen, loop["com_estimator"], loggers, systems=systems)
+    built = BuiltDiagram(diagram, gen, station_system, loggers, systems=systems)
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),

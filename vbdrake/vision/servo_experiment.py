@@ -251,8 +251,9 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
         add_humanoid_meshcat,
         humanoid_columns,
         humanoid_metrics,
+        humanoid_station,
     )
-    from vbdrake.terrain.systems import CameraPoses
+    from vbdrake.stations import CameraMount
     from vbdrake.vision.features import FeatureEstimator
 
     cfg = scenario.servo
@@ -262,37 +263,37 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     poster = poster_of(cfg)
     s_star, Z_star = humanoid_desired_features(scenario, cam)
     builder = DiagramBuilder()
-    plant, sg = _humanoid_scene(scenario, builder, poster)
-    ctx0 = plant.CreateDefaultContext()
-    hm.set_standing_pose(plant, ctx0, *scenario.initial_com, scenario.initial_yaw)
-    q0 = plant.GetPositions(ctx0)
+    station = humanoid_station(
+        scenario, cameras=[CameraMount("camera", CameraInfo(cam.width, cam.height, cam.fov_y),
+                                       frame=hm.LEFT_CAMERA)],
+        add_scene=lambda plant, sg: (hm.add_ground(plant), add_poster(sg, poster)))
+    station_system = builder.AddNamedSystem("station", station.diagram)
+    plant = station.plant
 
     gen = builder.AddNamedSystem("pattern_generator", _coupled_generator(scenario, cam, s_star,
                                                                          poster))
-    cams = builder.AddNamedSystem("camera_pose", CameraPoses(plant))
-    builder.Connect(plant.get_state_output_port(), cams.get_input_port())
-    sensor = _head_camera(builder, plant, sg, cam)
     est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
         cam, poster, period=cfg.camera_period))
-    builder.Connect(sensor.color_image_output_port(), est.get_input_port())
+    builder.Connect(station_system.GetOutputPort("camera_rgb"), est.get_input_port())
+    X_WC = station_system.GetOutputPort("X_WC_camera")
     stab = builder.AddNamedSystem("feature_stabilizer", FeatureStabilizer(cam, cfg.camera_period))
     builder.Connect(est.get_output_port(), stab.GetInputPort("features"))
-    builder.Connect(cams.get_output_port(), stab.GetInputPort("X_WC"))
+    builder.Connect(X_WC, stab.GetInputPort("X_WC"))
     builder.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
     builder.Connect(stab.get_output_port(), gen.GetInputPort("features"))
 
     # The servo walks on its visual term: a zero reference velocity.
-    loop, loggers = add_humanoid_loop(
-        builder, plant, scenario, gen, q0, schedule=[(0.0, np.zeros(3))],
-        features=stab.get_output_port(), raw_features=est.get_output_port(),
-        X_WC=cams.get_output_port())
+    _, loggers = add_humanoid_loop(
+        builder, station_system, scenario, gen, schedule=[(0.0, np.zeros(3))],
+        features=stab.get_output_port(), raw_features=est.get_output_port(), X_WC=X_WC)
     if meshcat is not None:
-        add_humanoid_meshcat(builder, plant, sg, meshcat, contacts=False)
+        add_humanoid_meshcat(builder, station_system, meshcat, contacts=False)
     diagram = builder.Build()
     diagram.set_name(f"vbdrake_{scenario.name or 'vs-humanoid'}")
-    built = BuiltDiagram(diagram, gen, loop["com_estimator"], loggers,
-                         systems={"plant": plant, "wbc": loop["wbc"], "q0": q0,
-                                  "estimator": est, "sensor": sensor})
+    built = BuiltDiagram(diagram, gen, station_system, loggers,
+                         systems={"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0,
+                                  "estimator": est, "sensor": station.systems["camera"],
+                                  "station": station})
 
     def initialize(root_context):
         hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
