@@ -10,7 +10,9 @@ import csv
 import dataclasses as dc
 import json
 import math
+import re
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +89,9 @@ class Scenario:
     rough: RoughTerrainConfig = dc.field(default_factory=RoughTerrainConfig)
 
     def validate(self) -> None:
+        for key, v in _non_finite(self):  # NaN is no number; inf only where it means never
+            raise ValueError(f"{key} must be a finite number{' (or .inf)' if key in INF_OK else ''}"
+                             f", got {v!r}")
         if self.kind not in KIND_MODULES:
             raise ValueError(f"kind must be one of {', '.join(KIND_MODULES)}, got {self.kind!r}")
         for name in ("duration", "control_period"):
@@ -103,10 +108,28 @@ class Scenario:
                 (f"commands[{i}].v", c.v) for i, c in enumerate(self.commands)]:
             if len(v) != 3 or not all(math.isfinite(x) for x in v):
                 raise ValueError(f"{label} must be 3 finite numbers (vx, vy, yaw rate), got {v!r}")
+        if not self.stop_time > 0:
+            raise ValueError(f"stop_time must be positive (.inf: never), got {self.stop_time!r}")
+        times = {}
+        for i, c in enumerate(self.commands):
+            if c.t < 0:
+                raise ValueError(f"commands[{i}].t must not be negative, got {c.t!r}")
+            if c.t in times:
+                raise ValueError(f"commands[{times[c.t]}] and commands[{i}] both start at "
+                                 f"t = {c.t!r}")
+            times[c.t] = i
         for i, p in enumerate(self.pushes):
-            if len(p.force) != 2 or not all(math.isfinite(x) for x in p.force) or p.duration <= 0:
+            if len(p.force) != 2 or p.duration <= 0:
                 raise ValueError(f"pushes[{i}] needs a finite force (fx, fy) and a positive "
                                  f"duration, got {p!r}")
+            if p.t < 0:
+                raise ValueError(f"pushes[{i}].t must not be negative, got {p.t!r}")
+        order = sorted(range(len(self.pushes)), key=lambda i: self.pushes[i].t)
+        for i, j in zip(order[:-1], order[1:]):
+            a, b = self.pushes[i], self.pushes[j]
+            if a.t + a.duration > b.t + 1e-12:
+                raise ValueError(f"pushes[{i}] (t = {a.t:g} for {a.duration:g} s) and pushes[{j}] "
+                                 f"(t = {b.t:g}) overlap: one push at a time")
 
     def command_schedule(self) -> list[tuple[float, np.ndarray]]:
         """[(t, v)] sorted, piecewise constant from each t on."""
@@ -121,27 +144,95 @@ class Scenario:
         return sched
 
 
+# The scenario's own numbers that may be infinite (stop_time: never); the config blocks'
+# infinite values (a speed bound of .inf: none) are theirs to judge. NaN is refused anywhere.
+INF_OK = {"stop_time"}
+_OWN_BLOCKS = ("walking", "planner", "humanoid", "reconstruction", "servo", "rough")
+
+
+def _non_finite(scenario: "Scenario"):
+    """(dotted key, value) of every NaN in the scenario, and of every infinite number among its
+    own fields (not in a config block) but those of INF_OK."""
+    def visit(value, key, inf_ok):
+        if dc.is_dataclass(value) and not isinstance(value, type):
+            for f in dc.fields(value):
+                yield from visit(getattr(value, f.name), f"{key}.{f.name}", inf_ok)
+        elif isinstance(value, (list, tuple)):
+            for i, v in enumerate(value):
+                yield from visit(v, f"{key}[{i}]", inf_ok)
+        elif isinstance(value, dict):
+            for k, v in value.items():
+                yield from visit(v, f"{key}.{k}", inf_ok)
+        elif isinstance(value, float) and (math.isnan(value)
+                                           or (math.isinf(value) and not inf_ok)):
+            yield key, value
+
+    for f in dc.fields(scenario):
+        yield from visit(getattr(scenario, f.name), f.name,
+                         f.name in INF_OK or f.name in _OWN_BLOCKS)
+
+
 # ----------------------------------------------------------------------------------------
 # Loading and overrides
 # ----------------------------------------------------------------------------------------
 def list_scenarios() -> dict[str, str]:
+    """{name: description} of the scenario files in ``diagrams/`` (a file that does not read
+    says so in its description)."""
     out = {}
     for path in sorted(DIAGRAMS_DIR.glob("*.yaml")):
-        data = yaml_load(filename=str(path))
-        out[path.stem] = data.get("description", "")
+        try:
+            data = yaml_load(filename=str(path))
+        except Exception as exc:  # noqa: BLE001  (listed, not raised: the others still list)
+            out[path.stem] = f"(not valid YAML: {_yaml_problem(exc)})"
+            continue
+        out[path.stem] = (data.get("description", "") if isinstance(data, dict)
+                          else "(not a YAML mapping)")
     return out
 
 
+def _yaml_problem(exc) -> str:
+    """A YAML reader's error in one line: the problem and where (line, column; 1-based)."""
+    problem = getattr(exc, "problem", None)
+    mark = getattr(exc, "problem_mark", None)
+    if problem is None or mark is None:
+        lines = str(exc).strip().splitlines()
+        return lines[0] if lines else type(exc).__name__
+    text = f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    context, cmark = getattr(exc, "context", None), getattr(exc, "context_mark", None)
+    if context and cmark is not None:
+        text += f" ({context} from line {cmark.line + 1}, column {cmark.column + 1})"
+    return text
+
+
 def _field_types(schema) -> dict:
-    return {f.name: f.type for f in dc.fields(schema)}
+    try:
+        return typing.get_type_hints(schema)
+    except Exception:  # noqa: BLE001  (an annotation that does not resolve: as written)
+        return {f.name: f.type for f in dc.fields(schema)}
+
+
+def _key_part(dotted: str, part: str) -> tuple[str, list[int]]:
+    """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
+    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
+    if not m:
+        raise ValueError(f"bad scenario key {dotted!r}: {part!r} is not a field name "
+                         f"(with [i] indices)")
+    indices = []
+    for raw in re.findall(r"\[([^\]]*)\]", m.group(2)):
+        if not raw.strip().isdigit():
+            raise ValueError(f"bad scenario key {dotted!r}: [{raw}] is not an index "
+                             f"(0, 1, ...)")
+        indices.append(int(raw))
+    return m.group(1), indices
 
 
 def _check_path(schema, dotted: str) -> None:
-    """Raise ValueError if ``dotted`` names no field of the scenario schema."""
+    """Raise ValueError if ``dotted`` names no field of the scenario schema (or indexes a field
+    that is not a list)."""
     node = schema
     parts = dotted.split(".")
     for i, part in enumerate(parts):
-        base = part.split("[")[0]
+        base, indices = _key_part(dotted, part)
         if not (isinstance(node, type) and dc.is_dataclass(node)):
             raise ValueError(f"unknown scenario key {dotted!r}: {'.'.join(parts[:i])} has no fields")
         types = _field_types(node)
@@ -149,46 +240,118 @@ def _check_path(schema, dotted: str) -> None:
             raise ValueError(f"unknown scenario key {dotted!r} (no field {base!r} in "
                              f"{node.__name__}; fields: {', '.join(types)})")
         node = types[base]
-        if "[" in part:
-            node = getattr(node, "__args__", (None,))[0]
+        for k in indices:
+            if typing.get_origin(node) is not list:
+                raise ValueError(f"bad scenario key {dotted!r}: {base} is not a list (no [{k}])")
+            node = typing.get_args(node)[0]
 
 
-def _set_path(data: dict, dotted: str, value) -> None:
-    parts = dotted.split(".")
-    node = data
-    for part in parts[:-1]:
-        if "[" in part:
-            base, idx = part[:-1].split("[")
-            node = node.setdefault(base, [])[int(idx)]
-        else:
-            node = node.setdefault(part, {})
-    last = parts[-1]
-    if "[" in last:
-        base, idx = last[:-1].split("[")
-        node.setdefault(base, [])[int(idx)] = value
+def _default_data(schema, name: str):
+    """The plain YAML data of field ``name``'s default (a config block: {}, the reader fills
+    in its defaults)."""
+    f = next(f for f in dc.fields(schema) if f.name == name)
+    if f.default is not dc.MISSING:
+        value = f.default
+    elif f.default_factory is not dc.MISSING:
+        value = f.default_factory()
     else:
-        node[last] = value
+        return {}
+    if dc.is_dataclass(value):
+        return {}
+    if isinstance(value, list):
+        return [dc.asdict(v) if dc.is_dataclass(v) else v for v in value]
+    return value
+
+
+def _set_path(data: dict, dotted: str, value, schema=None) -> None:
+    """Set ``dotted`` (checked by :func:`_check_path`) to ``value`` in the scenario's YAML data;
+    a field the data leaves out starts from its default. Raises ValueError for an index out of
+    range (naming the list and its length)."""
+    schema = schema or Scenario
+    steps = []  # ("field", name) and ("index", k), in order
+    for part in dotted.split("."):
+        base, indices = _key_part(dotted, part)
+        steps.append(("field", base))
+        steps += [("index", k) for k in indices]
+    node, node_schema, label = data, schema, ""
+    for n, (what, k) in enumerate(steps):
+        last = n == len(steps) - 1
+        if what == "field":
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {dotted}: {label or 'the scenario'} is not a mapping "
+                                 f"in the scenario (it is {node!r})")
+            label = f"{label}.{k}" if label else k
+            if last:
+                node[k] = value
+                return
+            if k not in node or node[k] is None:
+                node[k] = (_default_data(node_schema, k) if isinstance(node_schema, type)
+                           and dc.is_dataclass(node_schema) else {})
+            types = _field_types(node_schema) if (isinstance(node_schema, type)
+                                                 and dc.is_dataclass(node_schema)) else {}
+            node, node_schema = node[k], types.get(k)
+        else:
+            if not isinstance(node, list):
+                raise ValueError(f"--set {dotted}: {label} is not a list in the scenario "
+                                 f"(it is {node!r})")
+            if k >= len(node):
+                raise ValueError(f"--set {dotted}: {label} has {len(node)} element"
+                                 f"{'' if len(node) == 1 else 's'}, no [{k}] (set the whole "
+                                 f"list: {label}=[...])")
+            label = f"{label}[{k}]"
+            if last:
+                node[k] = value
+                return
+            node_schema = typing.get_args(node_schema)[0] if typing.get_args(node_schema) else None
+            node = node[k]
 
 
 def parse_override(text: str):
-    """'key.path=value' -> (key.path, value parsed as YAML)."""
+    """'key.path=value' -> (key.path, value parsed as YAML). Raises ValueError."""
     if "=" not in text:
         raise ValueError(f"--set expects KEY=VALUE, got {text!r}")
     key, raw = text.split("=", 1)
     key = key.strip()
-    value = yaml_load(data=f"value: {raw}")["value"]
-    return key, value
+    if not key:
+        raise ValueError(f"--set {text!r} has no key")
+    try:
+        loaded = yaml_load(data=f"value: {raw}")
+    except Exception as exc:  # the YAML reader's error, made one line
+        raise ValueError(f"--set {text!r}: the value is not valid YAML "
+                         f"({getattr(exc, 'problem', None) or _yaml_problem(exc)})") from None
+    if not isinstance(loaded, dict) or "value" not in loaded:
+        raise ValueError(f"--set {text!r}: the value is not one YAML value")
+    return key, loaded["value"]
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """The file ``load_scenario(name_or_path)`` reads: ``diagrams/NAME.yaml`` or the path."""
+    path = Path(name_or_path)
+    return DIAGRAMS_DIR / f"{name_or_path}.yaml" if not path.suffix else path
 
 
 def load_scenario(name_or_path: str, overrides=()) -> Scenario:
-    """Load ``diagrams/NAME.yaml`` (or a path) and apply ``KEY=VALUE`` overrides."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = DIAGRAMS_DIR / f"{name_or_path}.yaml"
+    """Load ``diagrams/NAME.yaml`` (or a path) and apply ``KEY=VALUE`` overrides.
+
+    Every bad input is a ValueError of one line that names it: an unknown scenario, a file
+    that is not YAML (with the line the reader stopped at) or not a mapping, an unknown key,
+    an index out of range, a value that is not YAML or not of the field's type, and what
+    :meth:`Scenario.validate` refuses."""
+    path = scenario_path(name_or_path)
     if not path.exists():
         known = ", ".join(list_scenarios()) or "none"
         raise ValueError(f"unknown scenario {name_or_path!r} (known: {known})")
-    data = yaml_load(filename=str(path)) or {}
+    try:
+        data = yaml_load(filename=str(path))
+    except OSError as exc:
+        raise ValueError(f"scenario file {path}: {exc.strerror or exc}") from None
+    except Exception as exc:  # the YAML reader's error: where it stopped and why
+        raise ValueError(f"scenario file {path}: not valid YAML: {_yaml_problem(exc)}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario file {path}: not a YAML mapping of scenario fields "
+                         f"(key: value lines), but a {type(data).__name__}")
     for text in overrides:
         key, value = parse_override(text)
         _check_path(Scenario, key)
