@@ -3,15 +3,22 @@
 A scenario is a :class:`Scenario` dataclass loaded with ``pydrake.common.yaml``; ``--set``
 overrides reach any field by its dotted path. :func:`run_scenario` builds the diagram, runs
 it in a ``Simulator`` and writes, into one folder: ``metrics.json``, ``trajectory.csv``,
-``footsteps.csv``, plots, ``replay.html`` and ``diagram.dot``.
+``footsteps.csv``, plots, ``replay.html`` and ``diagram.dot``. The folder is replaced as a
+whole when the run ends, or not at all, and its metrics.json always has the run's ``status``
+(see :func:`run_scenario`).
 """
 
+import contextlib
 import csv
 import dataclasses as dc
+import glob
 import json
 import math
+import os
 import re
+import shutil
 import time
+import traceback
 import typing
 from pathlib import Path
 
@@ -636,16 +643,351 @@ def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
     return metrics
 
 
+# ----------------------------------------------------------------------------------------
+# The run's status, metrics.json and its folder
+# ----------------------------------------------------------------------------------------
+# A run's status, from best to worst (the worst of its sub-runs for a comparison).
+STATUSES = ("ok", "failed", "fell", "interrupted", "error")
+
+
+def worst_status(statuses) -> str:
+    """The worst of ``statuses`` in :data:`STATUSES` order (an unknown one counts as error)."""
+    return max((s if s in STATUSES else "error" for s in statuses), key=STATUSES.index,
+               default="ok")
+
+
+def run_status(metrics: dict) -> str:
+    """``fell`` if the robot fell; ``failed`` if a controller failed (``qp_failures``,
+    ``wbc_failures`` or any other ``*_failures`` count above 0); else ``ok``; or a worse status
+    the kind set itself in ``metrics["status"]``."""
+    status = "ok"
+    for key, value in metrics.items():
+        if (key.endswith("_failures") and isinstance(value, (int, float))
+                and not isinstance(value, bool) and value > 0):
+            status = "failed"
+    if metrics.get("fell"):
+        status = "fell"
+    return worst_status([status, metrics.get("status", "ok")])
+
+
+def strict_json_value(value):
+    """``value`` with every non-finite float made None (JSON null) and numpy scalars and arrays
+    made Python ones, recursively: what ``json.dumps(..., allow_nan=False)`` accepts."""
+    if isinstance(value, dict):
+        return {k if isinstance(k, str) else str(k): strict_json_value(v)
+                for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json_value(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict_json_value(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_metrics(path: Path, metrics: dict, default=None) -> dict:
+    """Write ``metrics`` as strict JSON (NaN and infinities as null); returns what was written
+    (as ``json.loads`` of the file gives it back)."""
+    data = strict_json_value(metrics)
+    Path(path).write_text(json.dumps(data, indent=2, allow_nan=False, default=default) + "\n")
+    return data
+
+
+class RunFolderError(ValueError):
+    """The output folder cannot take the run: a file, a folder that is not a run's, a folder
+    holding the current one, or a folder another run is writing (its lock is held)."""
+
+
+RUN_FOLDER_MARKS = ("metrics.json", "scenario.yaml", "diagram.dot")
+
+
+def check_run_folder(out_dir) -> Path:
+    """The absolute path of ``out_dir`` if a run may write it, else RunFolderError: it must
+    not be a file, nor the current folder or one holding it, and if it exists it must be empty
+    or a run's folder (one of RUN_FOLDER_MARKS in it): a run replaces its folder as a whole."""
+    out = Path(os.path.abspath(out_dir))
+    if out.is_symlink():
+        out = out.resolve()
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"output folder {out_dir} is an existing file, not a folder")
+    try:
+        cwd = Path.cwd().resolve()
+    except OSError:  # the current folder was removed: nothing to hold
+        cwd = None
+    if out == Path(out.anchor) or (cwd is not None and cwd.is_relative_to(out.resolve())):
+        raise RunFolderError(f"output folder {out_dir} holds the current folder (a run "
+                             f"replaces its output folder as a whole): name a folder of its own")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RunFolderError(f"output folder {out_dir}: {parent} is a file")
+            break
+    if out.is_dir() and any(out.iterdir()) and not any((out / m).exists()
+                                                        for m in RUN_FOLDER_MARKS):
+        raise RunFolderError(f"output folder {out_dir} exists and is not a run's folder (it has "
+                             f"no {', '.join(RUN_FOLDER_MARKS)}); a run replaces its folder as "
+                             f"a whole: name another folder or remove this one")
+    return out
+
+
+class _RunFolderLock:
+    """An exclusive ``fcntl.flock`` on ``<out>.lock`` beside the run folder, never waited for:
+    a second writer of the same folder gets RunFolderError. The file holds the writer's pid and
+    is removed on release (a writer that opened it before the removal sees another inode at the
+    path and tries again, so two writers never both hold it)."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.path = out.parent / f"{out.name}.lock"
+        self.fd = None
+
+    def __enter__(self):
+        import fcntl
+
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                try:
+                    holder = os.read(fd, 64).decode(errors="replace").strip()
+                finally:
+                    os.close(fd)
+                raise RunFolderError(
+                    f"output folder {self.out} is being written by another run"
+                    f"{f' (pid {holder})' if holder else ''}: its lock {self.path} is held")
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self.fd = fd
+                return self
+            os.close(fd)  # removed by the writer that held it: take the new one
+
+    def __exit__(self, *exc):
+        try:
+            os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+@contextlib.contextmanager
+def _sigint_deferred(reraise: bool = True):
+    """Hold a SIGINT (Ctrl-C) that comes while the block moves folders, and raise its
+    KeyboardInterrupt after the block (``reraise``; else drop it: the caller is stopping
+    anyway): a folder is never left half moved."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught and reraise:
+            if callable(previous):
+                previous(signal.SIGINT, None)
+            elif previous == signal.SIG_DFL:
+                raise KeyboardInterrupt
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False if the system
+    cannot."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def _land(partial: Path, out: Path) -> None:
+    """Put the finished ``partial`` folder at ``out``, replacing a folder there as a whole."""
+    if not out.exists():
+        os.rename(partial, out)
+        return
+    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    if old.exists():
+        shutil.rmtree(old)
+    if _exchange(partial, out):  # out is the new run at every instant
+        shutil.rmtree(partial, ignore_errors=True)
+        return
+    os.rename(out, old)
+    try:
+        os.rename(partial, out)
+    except BaseException:
+        os.rename(old, out)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _aside(partial: Path, out: Path, what: str) -> Path:
+    """Move ``partial`` beside ``out`` as ``<out>.<what>-<time>``; returns the new path."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    dest = out.parent / f"{out.name}.{what}-{stamp}"
+    if dest.exists():
+        dest = out.parent / f"{out.name}.{what}-{stamp}-{os.getpid()}"
+    os.rename(partial, dest)
+    return dest
+
+
+def _tidy_leftovers(out: Path) -> None:
+    """Under the folder's lock, the partial folders of ``out`` are those of writers that died
+    (killed, crashed): renamed ``<out>.crashed-<pid>``. An old folder left by a writer that
+    died while replacing ``out`` is put back if ``out`` is missing, else removed."""
+    for p in out.parent.glob(f".{glob.escape(out.name)}.partial-*"):
+        pid = p.name.rsplit("-", 1)[-1]
+        dest = out.parent / f"{out.name}.crashed-{pid}"
+        if not dest.exists():
+            os.rename(p, dest)
+    for p in out.parent.glob(f".{glob.escape(out.name)}.old-*"):
+        if out.exists():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            os.rename(p, out)
+
+
+def _with_status(metrics: dict | None, scenario: Scenario, status: str, error: str = None,
+                 sim_time_s: float = None) -> dict:
+    """``metrics`` (or, if the run got no metrics, the scenario's name, kind and the simulated
+    time reached) with ``status`` (and ``error``) after the scenario's name."""
+    out = {"scenario": scenario.name, "status": status}
+    if error is not None:
+        out["error"] = error
+    if metrics is None:
+        out.update(kind=scenario.kind, sim_time_s=sim_time_s)
+    else:
+        out.update({k: v for k, v in metrics.items() if k not in ("status", "error")})
+    return out
+
+
+def _mark(exc: BaseException, run_dir) -> None:
+    """Tell the caller where the run's folder went (``exc.vbdrake_run_dir``)."""
+    try:
+        exc.vbdrake_run_dir = run_dir
+    except (AttributeError, TypeError):
+        pass
+
+
+def _error_text(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
 def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = False,
                  progress: bool = True, plots: bool = True) -> dict:
-    """Build, simulate and write every output file; returns the metrics."""
+    """Build, simulate and write every output file into ``out_dir``; returns the metrics as
+    metrics.json holds them (NaN and infinities as None).
+
+    **All or nothing.** The run writes into ``.<name>.partial-<pid>`` beside ``out_dir`` and,
+    once it has ended, that folder replaces ``out_dir`` as a whole (no file of an earlier run
+    survives; on Linux the two folders are swapped atomically). ``<out_dir>.lock`` (``flock``)
+    refuses a second writer of the same folder. ``out_dir`` may be missing, empty or a run's
+    folder; a file, a folder that is not a run's or one that holds the current folder is
+    refused (:class:`RunFolderError`, a ValueError).
+
+    **Always a metrics.json** (strict JSON) with ``status``: ``ok``, ``fell`` (the robot fell),
+    ``failed`` (:func:`run_status`: QP or WBC failures, a kind's own), ``interrupted`` or
+    ``error`` (with ``error``: the exception's type and first line).
+
+    **How a run ends.** Simulated to the end or to the fall: the folder lands at ``out_dir``.
+    An exception while building or running (a plot's too): the folder still lands, its
+    metrics.json says ``error`` (with the metrics computed until then) and ``traceback.txt``
+    holds the traceback; the exception is raised again with ``vbdrake_run_dir`` set to
+    ``out_dir`` (to ``<out_dir>.error-<time>`` if the folder could not land). A ValueError raised before the simulation starts (the scenario is invalid,
+    or a kind's ``build`` refuses its configuration) is bad input: nothing lands, the partial
+    folder is removed, ``out_dir`` is left as it was. An interrupt (KeyboardInterrupt, SIGINT)
+    leaves ``out_dir`` as it was: the partial folder, with a metrics.json saying
+    ``interrupted``, is renamed ``<out_dir>.interrupted-<YYYYmmdd-HHMMSS>`` and the
+    KeyboardInterrupt raised again (its ``vbdrake_run_dir`` names that folder). A writer that
+    dies (killed, crashed) leaves its ``.<name>.partial-<pid>`` folder and ``out_dir`` as it
+    was; the next run into ``out_dir`` renames that folder ``<out_dir>.crashed-<pid>``.
+    """
+    scenario.validate()
+    out = check_run_folder(out_dir)
+    with _RunFolderLock(out):
+        check_run_folder(out)  # again, under the lock
+        _tidy_leftovers(out)
+        partial = out.parent / f".{out.name}.partial-{os.getpid()}"
+        if partial.exists():  # this pid's, from a writer that died
+            shutil.rmtree(partial)
+        partial.mkdir()
+        state = {"started": False, "metrics": None, "sim_time_s": 0.0, "landed": False}
+        try:
+            metrics = _run_into(scenario, partial, state, meshcat=meshcat, realtime=realtime,
+                                progress=progress, plots=plots)
+            metrics = _with_status(metrics, scenario, run_status(metrics))
+            with _sigint_deferred():  # an interrupt now comes after the landing
+                data = write_metrics(partial / "metrics.json", metrics)
+                _land(partial, out)
+                state["landed"] = True
+            return data
+        except KeyboardInterrupt as exc:
+            if state["landed"]:  # the run is in place; the interrupt stops the caller
+                raise
+            with _sigint_deferred(reraise=False):  # already stopping
+                partial_metrics = _with_status(state["metrics"], scenario, "interrupted",
+                                               sim_time_s=state["sim_time_s"])
+                try:
+                    write_metrics(partial / "metrics.json", partial_metrics, default=str)
+                finally:
+                    try:
+                        _mark(exc, _aside(partial, out, "interrupted"))
+                    except OSError:
+                        _mark(exc, partial)
+            raise
+        except Exception as exc:
+            if (isinstance(exc, ValueError) and not state["started"]
+                    and getattr(exc, "vbdrake_run_dir", None) is None):
+                shutil.rmtree(partial, ignore_errors=True)  # bad input: nothing ran
+                raise
+            with _sigint_deferred(reraise=False):  # the error is raised, the run stops
+                try:
+                    (partial / "traceback.txt").write_text(traceback.format_exc())
+                    error_metrics = _with_status(state["metrics"], scenario, "error",
+                                                 error=_error_text(exc),
+                                                 sim_time_s=state["sim_time_s"])
+                    try:
+                        write_metrics(partial / "metrics.json", error_metrics, default=str)
+                    except Exception:  # noqa: BLE001  (a metric JSON cannot hold: the least)
+                        write_metrics(partial / "metrics.json", {
+                            "scenario": scenario.name, "status": "error",
+                            "error": _error_text(exc)})
+                    _land(partial, out)
+                    _mark(exc, out)
+                except Exception:  # noqa: BLE001  (the run's own error is the one to raise)
+                    try:
+                        _mark(exc, _aside(partial, out, "error"))
+                    except OSError:
+                        _mark(exc, partial if partial.exists() else None)
+            raise
+
+
+def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime=False,
+              progress=True, plots=True) -> dict:
+    """The run itself, writing into ``out`` (the partial folder); ``state`` tells the caller
+    how far it got: ``started`` (the simulation began), ``sim_time_s``, ``metrics`` (once
+    computed). Returns the metrics (without ``status``)."""
     import importlib
 
     from vbdrake.viz import plots as vplots
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    scenario.validate()
     module = importlib.import_module(KIND_MODULES[scenario.kind])
     if hasattr(module, "run"):  # a kind may run several diagrams (a comparison)
         result = module.run(scenario, out, meshcat=meshcat, realtime=realtime,
@@ -656,6 +998,7 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
         meshcat.Delete()
         meshcat.DeleteRecording()
     rd = module.build(scenario, meshcat)
+    state["started"] = True
     (out / "diagram.dot").write_text(rd.diagram.GetGraphvizString(max_depth=2))
     (out / "scenario.yaml").write_text(yaml_dump_typed(scenario))
     simulator = Simulator(rd.diagram)
@@ -687,20 +1030,23 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
     # check runs between them (a Simulator monitor would be a Python call at every step).
     check = 0.01
     k, t, shown = 0, 0.0, 0.0
-    while t < scenario.duration - 1e-9:
-        k += 1
-        status = simulator.AdvanceTo(min(k * check, scenario.duration))
-        t = context.get_time()
-        if bar is not None and (t - shown >= 0.5 or t >= scenario.duration - 1e-9):
-            bar.update(t - shown)
-            shown = t
-        if fell_now(context):
-            state_holder["fell"] = t
-            break
-        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
-            break
-    if bar is not None:
-        bar.close()
+    try:
+        while t < scenario.duration - 1e-9:
+            k += 1
+            status = simulator.AdvanceTo(min(k * check, scenario.duration))
+            t = context.get_time()
+            state["sim_time_s"] = t
+            if bar is not None and (t - shown >= 0.5 or t >= scenario.duration - 1e-9):
+                bar.update(t - shown)
+                shown = t
+            if fell_now(context):
+                state_holder["fell"] = t
+                break
+            if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
     wall = time.perf_counter() - wall0
     table = trajectory_table(rd, context)
     columns = list(TRAJECTORY_COLUMNS)
@@ -717,6 +1063,7 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
     metrics = compute_metrics(scenario, table, st, wall, "fell" in state_holder,
                               rd.reference_connected)
     metrics["rtf"] = metrics["sim_time_s"] / wall if wall > 0 else math.nan
+    state["metrics"] = metrics
     if rd.extra_metrics is not None:
         extra = rd.extra_metrics(table, context)
         extra["fell"] = bool(extra.get("fell", False) or metrics["fell"])
@@ -736,5 +1083,4 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
         meshcat.StopRecording()
         save_replay(meshcat, out / "replay.html")
     metrics["wall_s_total"] = time.perf_counter() - wall0
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

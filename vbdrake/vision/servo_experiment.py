@@ -421,12 +421,13 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
 
 def run(scenario, out_dir, **kw) -> dict | None:
     """``servo.scheme: compare`` runs the coupled and the decoupled scheme on the same set-up,
-    each into its own folder, and writes their metrics side by side; other schemes return
-    None (the ordinary run)."""
+    each into its own folder, and returns their metrics side by side (the runner writes them
+    to metrics.json): ``status`` is the worst of the two runs' (``vbdrake.scenarios.STATUSES``),
+    ``fell`` whether either fell, ``qp_failures`` their sum. Other schemes return None (the
+    ordinary run)."""
     import dataclasses as dc
-    import json
 
-    from vbdrake.scenarios import run_scenario
+    from vbdrake.scenarios import run_scenario, worst_status
 
     if scenario.servo.scheme != "compare":
         return None
@@ -436,7 +437,12 @@ def run(scenario, out_dir, **kw) -> dict | None:
         sub = dc.replace(scenario, servo=dc.replace(scenario.servo, scheme=scheme),
                          name=f"{scenario.name}-{scheme}")
         merged[scheme] = run_scenario(sub, out / scheme, **kw)
-    (out / "metrics.json").write_text(json.dumps(merged, indent=2))
+    runs = [merged[scheme] for scheme in ("coupled", "decoupled")]
+    merged["status"] = worst_status(m["status"] for m in runs)
+    merged["fell"] = any(bool(m.get("fell")) for m in runs)
+    merged["qp_failures"] = sum(int(m.get("qp_failures") or 0) for m in runs)
+    if any("wbc_failures" in m for m in runs):  # the humanoid robot
+        merged["wbc_failures"] = sum(int(m.get("wbc_failures") or 0) for m in runs)
     if kw.get("plots", True):
         from vbdrake.viz.plots import plot_servo_comparison
 
