@@ -35,7 +35,9 @@ run still going after ``--timeout`` seconds has its process killed, inside a C++
 anywhere, and is recorded as ``timeout`` (with Ray, a task that does not answer either is
 cancelled by force). Neither stops the campaign. Started again with the same ``--out``, a
 campaign skips every run whose ``run.json`` says ``ok`` for the same overrides and the same
-scenario file; the others run again.
+scenario file; the others run again. ``vbdrake sweep`` exits 1 when a run is not ``ok``
+(failed or timed out; a run that fell is ``ok`` here, its metrics say ``fell``) unless
+``--allow-failures`` is given, 2 for a bad plan, 130 when interrupted.
 
 **Reproducibility.** A run depends only on its scenario file, its overrides and its seed:
 repeated anywhere, with ``vbdrake run`` or in another campaign, it gives the same
@@ -839,6 +841,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                         + "; ".join(f"{k}: {', '.join(v)}" for k, v in KIND_PLOT_METRICS.items())
                         + ")")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--allow-failures", action="store_true",
+                   help="exit 0 even if some runs failed or timed out (default: exit 1)")
     p.set_defaults(func=cmd_sweep)
     return p
 
@@ -885,4 +889,9 @@ def cmd_sweep(args) -> int:
           f"({result.executed} run now, {result.skipped} already done)")
     print(f"Results in {out}/ (summary.csv, runs/<id>/, "
           f"{', '.join(p.name for p in result.plot_paths) or 'no plots'})")
+    not_ok = len(plan) - result.count("ok")
+    if not_ok and not args.allow_failures:
+        print(f"vbdrake: {not_ok} of {len(plan)} runs not ok (--allow-failures: exit 0 anyway)",
+              file=sys.stderr)
+        return 1
     return 0

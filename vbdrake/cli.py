@@ -1,10 +1,18 @@
-"""``vbdrake list | run NAME [--set KEY=VALUE ...] [--out DIR] [--realtime] | sweep NAME ...``."""
+"""``vbdrake list | run NAME [--set KEY=VALUE ...] [--out DIR] [--realtime] | sweep NAME ...``.
+
+Exit codes: 0 ok; 1 a run that fell or failed (``vbdrake sweep``: a run not ok, unless
+``--allow-failures``); 2 bad input (the scenario, an override, ``--out``); 3 an internal error
+(one line; the traceback in the run folder's traceback.txt); 130 interrupted.
+"""
 
 import argparse
 import json
+import os
 import re
 import sys
 from pathlib import Path
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def _cmd_list(args) -> int:
@@ -16,14 +24,15 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from vbdrake.scenarios import load_scenario, run_scenario
+    from vbdrake.scenarios import check_run_folder, load_scenario, run_scenario
 
     try:
         scenario = load_scenario(args.name, args.set or [])
+        out = Path(args.out or Path("runs") / scenario.name)
+        check_run_folder(out)  # before Meshcat starts
     except ValueError as exc:
         print(f"vbdrake: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out or Path("runs") / scenario.name)
+        return EXIT_BAD_INPUT
     meshcat = None
     if not args.no_meshcat:
         from pydrake.geometry import Meshcat
@@ -33,11 +42,19 @@ def _cmd_run(args) -> int:
     try:
         metrics = run_scenario(scenario, out, meshcat=meshcat, realtime=args.realtime,
                                progress=not args.quiet)
-    except ValueError as exc:
-        print(f"vbdrake: {exc}", file=sys.stderr)
-        return 2
-    keys = ["scenario", "sim_time_s", "wall_s", "steps", "mean_velocity", "zmp_margin_min_m",
-            "mpc_solve_ms", "qp_failures", "fell"]
+    except KeyboardInterrupt as exc:
+        where = getattr(exc, "vbdrake_run_dir", None)
+        kept = f": {out}/ is as it was; the partial run is in {where}/" if where else ""
+        print(f"\nvbdrake: interrupted{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        run_dir = getattr(exc, "vbdrake_run_dir", None)
+        if isinstance(exc, ValueError) and run_dir is None:  # refused before it ran
+            print(f"vbdrake: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return _internal_error(exc, run_dir)
+    keys = ["scenario", "status", "sim_time_s", "wall_s", "steps", "mean_velocity",
+            "zmp_margin_min_m", "mpc_solve_ms", "qp_failures", "wbc_failures", "fell"]
     summary = {k: metrics[k] for k in keys if k in metrics}
     for k in ("push_recovered", "velocity_after_push"):
         if k in metrics:
@@ -49,7 +66,28 @@ def _cmd_run(args) -> int:
         names.append("*.png")
     names += [n for n in ("replay.html", "diagram.dot") if (Path(out) / n).exists()]
     print(f"Results in {out}/ ({', '.join(names)})")
-    return 0
+    if metrics.get("status") != "ok":
+        print(f"vbdrake: the run {metrics.get('status')}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def _internal_error(exc: BaseException, run_dir=None) -> int:
+    """One line naming the exception; its traceback in the run folder (or a temporary file)."""
+    import tempfile
+    import traceback
+
+    if run_dir is not None and (Path(run_dir) / "traceback.txt").exists():
+        where = Path(run_dir) / "traceback.txt"
+    else:
+        fd, name = tempfile.mkstemp(prefix="vbdrake-traceback-", suffix=".txt")
+        with os.fdopen(fd, "w") as fh:
+            fh.write("".join(traceback.format_exception(exc)))
+        where = Path(name)
+    lines = str(exc).strip().splitlines()
+    text = f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+    print(f"vbdrake: internal error: {text} (traceback in {where})", file=sys.stderr)
+    return EXIT_INTERNAL_ERROR
 
 
 def _cmd_field(args) -> int:
@@ -86,7 +124,13 @@ def main(argv=None) -> int:
     # let "--goal -3,0" read -3,0 as a value (argparse only knows plain negative numbers)
     p_field._negative_number_matcher = re.compile(r"^-\d*\.?\d+(,-?\d*\.?\d+)?$")
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("\nvbdrake: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001  (one line, the traceback in a file)
+        return _internal_error(exc, getattr(exc, "vbdrake_run_dir", None))
 
 
 if __name__ == "__main__":
