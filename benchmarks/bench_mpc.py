@@ -37,7 +37,7 @@ import quadprog
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 from vbdrake.locomotion.gait import initial_state, mpc_tick
-from vbdrake.locomotion.herdt import HerdtMpc
+from vbdrake.locomotion.mpc import HerdtMpc
 from vbdrake.locomotion.qp import INF
 from vbdrake.parameters import WalkingParameters
 

@@ -42,8 +42,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import VelocityTrackingTerm
 from vbdrake.locomotion.sway import minimum_com_path, minimum_com_path_on_footsteps
+from vbdrake.locomotion.terms import VelocityTrackingTerm
 from vbdrake.planning.field import build_field_grid
 
 

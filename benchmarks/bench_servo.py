@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     for (file, _, func), (_, _, tt, ct, _) in st.items():
         if "vision/features.py" in file and func == "_update":
             est_total = ct  # pulling the image renders it: rendering + detection
-        elif "locomotion/herdt.py" in file and func == "solve":
+        elif "locomotion/mpc.py" in file and func == "solve":
             mpc = ct
     frames = m["sim_time_s"] / 0.1
     detection = m["detector_ms"]["median"] * 1e-3 * frames

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from vbdrake.locomotion.constraints import FootstepReachabilityConstraint, ZmpSupportConstraint
 from vbdrake.locomotion.footholds import (
     FootholdConstraint,
     FootholdEvaluator,
@@ -22,11 +23,7 @@ from vbdrake.locomotion.gait import (
     support_height,
     terrain_swing_height,
 )
-from vbdrake.locomotion.herdt import (
-    FootstepReachabilityConstraint,
-    HerdtMpc,
-    ZmpSupportConstraint,
-)
+from vbdrake.locomotion.mpc import HerdtMpc
 from vbdrake.parameters import FootGeometry, WalkingParameters
 
 FOOT = FootGeometry()

@@ -8,18 +8,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
+from vbdrake.geometry import rot2
 from vbdrake.locomotion.cart_table import lipm_step
 from vbdrake.locomotion.gait import evaluate, initial_state, mpc_tick
-from vbdrake.locomotion.herdt import (
-    FootstepRegularizationTerm,
-    FootstepVelocityTerm,
-    HerdtMpc,
-    JerkTerm,
-    ZmpCentringTerm,
-    rot2,
-)
+from vbdrake.locomotion.mpc import HerdtMpc
 from vbdrake.locomotion.preview import wieber_closed_form
 from vbdrake.locomotion.support import signed_distance_to_polygon, sole_polygon, support_polygon
+from vbdrake.locomotion.terms import (
+    FootstepRegularizationTerm,
+    FootstepVelocityTerm,
+    JerkTerm,
+    ZmpCentringTerm,
+)
 from vbdrake.parameters import WalkingParameters
 
 
@@ -282,7 +282,7 @@ class Contradiction:
 
 
 def test_infeasible_qp_is_flagged_and_the_plan_continues():
-    from vbdrake.locomotion.herdt import FootstepReachabilityConstraint, ZmpSupportConstraint
+    from vbdrake.locomotion.constraints import FootstepReachabilityConstraint, ZmpSupportConstraint
 
     p = WalkingParameters()
     bad = Contradiction()

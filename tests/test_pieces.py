@@ -209,7 +209,8 @@ def test_two_pieces_claiming_one_slot_are_refused():
 
 
 def test_pluggable_qp_refuses_two_bindings_with_one_name():
-    from vbdrake.locomotion.herdt import JerkTerm, ZmpSupportConstraint
+    from vbdrake.locomotion.constraints import ZmpSupportConstraint
+    from vbdrake.locomotion.terms import JerkTerm
 
     with pytest.raises(ValueError, match="two bindings named 'jerk'"):
         PluggableQp(4, [JerkTerm(1.0), JerkTerm(2.0)], [])

@@ -19,10 +19,13 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from vbdrake.locomotion.gait import evaluate, initial_state, mpc_tick
-from vbdrake.locomotion.herdt import HerdtMpc, VelocityTrackingTerm, YawLimitConstraint
 from vbdrake.locomotion.cart_table import lipm_step
+from vbdrake.locomotion.constraints import YawLimitConstraint
+from vbdrake.locomotion.gait import evaluate, initial_state, mpc_tick
+from vbdrake.locomotion.mpc import HerdtMpc
 from vbdrake.locomotion.support import sole_polygon
+from vbdrake.locomotion.systems import WalkingPatternGenerator
+from vbdrake.locomotion.terms import VelocityTrackingTerm
 from vbdrake.parameters import WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
 from vbdrake.planning.experiment import count_in_place_rotations, make_plan, stance_sequence
@@ -36,7 +39,6 @@ from vbdrake.planning.roadmap import (
     trace_optimal_path,
 )
 from vbdrake.planning.synthesis import Region, rotation_locus, shortest_path, synthesis_at, wrap_angle
-from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.planning.systems import PlannerVectorField, VectorFieldPiece
 from vbdrake.planning.terms import VectorFieldTerm, VisibilityConstraint
 from vbdrake.scenarios import load_scenario, run_scenario

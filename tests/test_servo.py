@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from vbdrake.locomotion.support import signed_distance_to_polygon
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.vision.servo import (
     back_project,
@@ -14,7 +15,6 @@ from vbdrake.vision.servo import (
     planar_twist_map,
     project,
 )
-from vbdrake.locomotion.support import signed_distance_to_polygon
 
 CAM = CameraParameters()
 H = WalkingParameters().com_height
@@ -112,7 +112,8 @@ def test_mean_velocity_limit_bounds_the_displacement_over_each_window():
     checked against the CoM integrated jerk by jerk, and a plan is inside iff its mean speed
     over every window is within the bound."""
     from vbdrake.locomotion.cart_table import integrate_jerk, prediction_matrices
-    from vbdrake.locomotion.herdt import HorizonProblem, MeanVelocityLimit
+    from vbdrake.locomotion.constraints import MeanVelocityLimit
+    from vbdrake.locomotion.problem import HorizonProblem
 
     p = WalkingParameters()
     N, m, T = p.horizon, 2, p.sampling_period
@@ -216,15 +217,11 @@ def test_tightened_zmp_constraint_is_the_support_polygon_shrunk_after_the_first_
 
     from scipy.spatial import ConvexHull
 
+    from vbdrake.geometry import place
     from vbdrake.locomotion.cart_table import prediction_matrices
+    from vbdrake.locomotion.constraints import TightenedZmpSupportConstraint, ZmpSupportConstraint
     from vbdrake.locomotion.gait import initial_state
-    from vbdrake.locomotion.herdt import (
-        HorizonProblem,
-        TightenedZmpSupportConstraint,
-        ZmpSupportConstraint,
-        inner_sole,
-        place,
-    )
+    from vbdrake.locomotion.problem import HorizonProblem, inner_sole
 
     p = WalkingParameters()
     N, m, delta = p.horizon, 2, 0.012
@@ -286,7 +283,7 @@ def test_stop_terms_see_the_final_stance():
     the rest term is the CoM's velocity at those samples."""
     from vbdrake.locomotion.cart_table import prediction_matrices
     from vbdrake.locomotion.gait import initial_state
-    from vbdrake.locomotion.herdt import HorizonProblem
+    from vbdrake.locomotion.problem import HorizonProblem
     from vbdrake.vision.servo import (
         FinalStanceRestTerm,
         VisualFeatureTerm,

@@ -2,7 +2,7 @@
 
 :class:`GeneratorState` is plain data (it lives in the LeafSystem's abstract state and is
 deep-copied by Drake); :func:`mpc_tick` advances it at a sample time with the
-:class:`~vbdrake.locomotion.herdt.HerdtMpc` workspace; :func:`evaluate` gives every reference
+:class:`~vbdrake.locomotion.mpc.HerdtMpc` workspace; :func:`evaluate` gives every reference
 at any time between two samples (jerk held piecewise constant).
 """
 
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import HerdtMpc, MpcSolution
+from vbdrake.locomotion.mpc import HerdtMpc, MpcSolution
 from vbdrake.locomotion.timing import LEFT, RIGHT, GaitSchedule, other_side
 from vbdrake.parameters import WalkingParameters
 

@@ -36,7 +36,7 @@ import dataclasses as dc
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import FootstepVelocityTerm, VelocityTrackingTerm
+from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import WalkingParameters
 
 SLOTS = ("velocity", "yaw_target", "zmp_constraint", "landing_heights")
@@ -89,7 +89,7 @@ class Piece:
     ``name`` names the piece (its activation port is ``<name>_active``, its memory is kept under
     it); ``slots`` the slots it owns (:data:`SLOTS`); ``relax_soft``: the MPC solves a tick that is
     infeasible once more without the soft constraint sets
-    (:class:`~vbdrake.locomotion.herdt.HerdtMpc`).
+    (:class:`~vbdrake.locomotion.mpc.HerdtMpc`).
     """
 
     name: str = "piece"
@@ -103,7 +103,7 @@ class Piece:
 
     def constraint_sets(self, params: WalkingParameters) -> list:
         """Constraint sets of the position QP. The ``zmp_constraint`` owner's first set
-        replaces :class:`~vbdrake.locomotion.herdt.ZmpSupportConstraint`."""
+        replaces :class:`~vbdrake.locomotion.constraints.ZmpSupportConstraint`."""
         return []
 
     def yaw_terms(self, params: WalkingParameters) -> list:
@@ -128,7 +128,7 @@ class Piece:
 class VelocityPiece(Piece):
     """Track the ``reference_velocity`` input (eq. 3.14's velocity term), and, with
     ``footstep_velocity_weight`` > 0, the velocity the footsteps carry over a stride
-    (:class:`~vbdrake.locomotion.herdt.FootstepVelocityTerm`). The weights default to the
+    (:class:`~vbdrake.locomotion.terms.FootstepVelocityTerm`). The weights default to the
     walking parameters'. The robot walks while the reference is non-zero."""
 
     name = "velocity"

@@ -31,7 +31,8 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import inner_sole, place, polygon_halfplanes
+from vbdrake.geometry import place, polygon_halfplanes
+from vbdrake.locomotion.problem import inner_sole
 from vbdrake.parameters import WalkingParameters
 
 

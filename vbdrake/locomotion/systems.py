@@ -10,6 +10,11 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from vbdrake.locomotion.cart_table import lipm_step
+from vbdrake.locomotion.constraints import (
+    FootstepReachabilityConstraint,
+    YawLimitConstraint,
+    ZmpSupportConstraint,
+)
 from vbdrake.locomotion.gait import (
     FootstepPlan,
     GeneratorState,
@@ -18,16 +23,7 @@ from vbdrake.locomotion.gait import (
     initial_state,
     mpc_tick,
 )
-from vbdrake.locomotion.herdt import (
-    FootstepReachabilityConstraint,
-    FootstepRegularizationTerm,
-    HerdtMpc,
-    JerkTerm,
-    YawLimitConstraint,
-    ZmpCentringTerm,
-    ZmpSupportConstraint,
-    default_yaw_terms,
-)
+from vbdrake.locomotion.mpc import HerdtMpc, default_yaw_terms
 from vbdrake.locomotion.pieces import (
     Activation,
     TickInputs,
@@ -35,6 +31,7 @@ from vbdrake.locomotion.pieces import (
     check_slots,
     merge,
 )
+from vbdrake.locomotion.terms import FootstepRegularizationTerm, JerkTerm, ZmpCentringTerm
 from vbdrake.parameters import WalkingParameters
 
 PHASE_CODES = {"double": 0.0, "left": 1.0, "right": 2.0}

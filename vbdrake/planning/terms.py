@@ -13,7 +13,7 @@
 - :class:`VisibilityConstraint` (yaw QP): the trunk yaw at every horizon sample keeps the
   landmark within ``limit`` of the camera axis, |yaw_j - atan2(O - c_j)| <= limit, with c_j
   the CoM positions predicted by the previous plan (the yaw QP runs before the position QP).
-  Together with :class:`~vbdrake.locomotion.herdt.YawAngleTerm` tracking the heading this is
+  Together with :class:`~vbdrake.locomotion.terms.YawAngleTerm` tracking the heading this is
   the orientation QP of §5.2.3.
 
 Both read their inputs from ``problem.extras`` (filled by the generator's ``mpc_extras``):
@@ -29,7 +29,8 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import FootstepVelocityTerm, HorizonProblem, YawProblem, weight_of
+from vbdrake.locomotion.problem import HorizonProblem, YawProblem, weight_of
+from vbdrake.locomotion.terms import FootstepVelocityTerm
 
 
 def rot(theta: float) -> np.ndarray:
@@ -105,7 +106,7 @@ class VectorFieldTerm:
 
 
 class FieldFootstepVelocityTerm(FootstepVelocityTerm):
-    """:class:`~vbdrake.locomotion.herdt.FootstepVelocityTerm` with the field's reference at
+    """:class:`~vbdrake.locomotion.terms.FootstepVelocityTerm` with the field's reference at
     the current CoM, v R(theta0) (s, e), for every footstep: the velocity the footsteps carry
     over a stride. Eq. 5.1's instantaneous term, like eq. 3.14's, penalizes the sway, which is
     along a lateral reference, so the holonomic correction's sideways motion (§5.3) barely

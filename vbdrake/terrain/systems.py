@@ -10,6 +10,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
 from vbdrake.control import humanoid_model as hm
+from vbdrake.geometry import place
 from vbdrake.locomotion.footholds import (
     FootholdConstraint,
     FootholdEvaluator,
@@ -17,7 +18,6 @@ from vbdrake.locomotion.footholds import (
     FootholdPlanner,
     HeightGrid,
 )
-from vbdrake.locomotion.herdt import place
 from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.parameters import WalkingParameters
 

@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from vbdrake.locomotion.herdt import TightenedZmpSupportConstraint, residual_term, weight_of
+from vbdrake.locomotion.constraints import TightenedZmpSupportConstraint
+from vbdrake.locomotion.problem import residual_term, weight_of
 from vbdrake.parameters import CameraParameters
 
 
@@ -309,9 +310,9 @@ class FinalStanceRestTerm:
 class StandingMarginConstraint(TightenedZmpSupportConstraint):
     """Standing after the stop (the problem's ``standing`` flag, set by the servo piece): the ZMP inside the support
     polygon of both feet shrunk by ``margin`` more than the walking margins, from the second
-    sample on (:class:`~vbdrake.locomotion.herdt.TightenedZmpSupportConstraint`; the first
+    sample on (:class:`~vbdrake.locomotion.constraints.TightenedZmpSupportConstraint`; the first
     sample keeps the plain polygon, room for the measured state to be off the plan, and
-    :class:`~vbdrake.locomotion.herdt.HerdtMpc` (``relax_soft``) drops the margin for a tick that is
+    :class:`~vbdrake.locomotion.mpc.HerdtMpc` (``relax_soft``) drops the margin for a tick that is
     infeasible with it, after a push). The CoM at rest is over its ZMP: the visual term may
     lean it within the stance, never to where a small disturbance tips it over the polygon's
     edge. No rows otherwise."""

@@ -12,15 +12,14 @@ from pydrake.geometry import FramePoseVector, GeometryFrame
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from vbdrake.locomotion.gait import plan_state_at
-from vbdrake.locomotion.herdt import (
+from vbdrake.locomotion.constraints import (
     ComVelocityLimit,
-    FootstepVelocityTerm,
     MeanVelocityLimit,
     TightenedZmpSupportConstraint,
-    VelocityTrackingTerm,
 )
+from vbdrake.locomotion.gait import plan_state_at
 from vbdrake.locomotion.pieces import Contribution, Piece
+from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
 from vbdrake.vision.head import HeadFrame
 from vbdrake.vision.servo import (
@@ -62,8 +61,8 @@ class VisualServoPiece(Piece):
     :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`: the visual error over the
     horizon in the position QP instead of a reference velocity (:class:`~vbdrake.vision.servo.
     VisualFeatureTerm`), the walking speed bounded (forward its mean over a step,
-    :class:`~vbdrake.locomotion.herdt.MeanVelocityLimit`; sideways the instantaneous velocity,
-    :class:`~vbdrake.locomotion.herdt.ComVelocityLimit`, above the sway's peak), the predicted
+    :class:`~vbdrake.locomotion.constraints.MeanVelocityLimit`; sideways the instantaneous velocity,
+    :class:`~vbdrake.locomotion.constraints.ComVelocityLimit`, above the sway's peak), the predicted
     features kept in the image (eq. 4.21). It declares the generator's input ``features``
     (13: the FeatureEstimator's s (8), Z (4), visible (1)).
 
@@ -93,7 +92,7 @@ class VisualServoPiece(Piece):
     once at the start as the thesis does (``track_theta0=False``).
 
     ``zmp_tightening``: > 0, the piece owns the ``zmp_constraint`` slot: the ZMP bounds from
-    the second sample on shrunk by that much (:class:`~vbdrake.locomotion.herdt.
+    the second sample on shrunk by that much (:class:`~vbdrake.locomotion.constraints.
     TightenedZmpSupportConstraint`), dropped for a tick that is infeasible with it (the MPC's
     ``relax_soft``, also on with ``standing_margin``): room for the next tick's measured state
     to be off the plan when the visual term holds the plan on the edge of the soles

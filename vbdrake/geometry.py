@@ -1,0 +1,29 @@
+"""Planar geometry shared by the chapters: rotations and polygons.
+
+Angles in radians, counter-clockwise; a planar pose is ``(x, y, yaw)``; polygons are ``(k, 2)``
+arrays of vertices.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+
+def rot2(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (k, 2), offsets (k,)) with n . p <= d inside a convex polygon."""
+    hull = ConvexHull(np.asarray(poly, float))
+    eq = hull.equations  # n . p + e <= 0 inside, n unit
+    return eq[:, :2], -eq[:, 2]
+
+
+def place(poly_local: np.ndarray, pose) -> np.ndarray:
+    x, y, yaw = pose
+    return poly_local @ rot2(yaw).T + np.array([x, y])
