@@ -28,9 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from vbdrake.campaign import (RayEngine, RunRecord, execute_run, file_sha256, is_timing_column,
-                              plan_campaign, read_summary, run_campaign, scenario_file,
-                              write_summary)
+from vbdrake.campaign import (RunRecord, is_timing_column, plan_campaign, read_summary,
+                              run_campaign, scenario_file, write_summary)
+from vbdrake.campaign.engines import RayEngine, execute_run
+from vbdrake.campaign.plan import file_sha256
 from vbdrake.scenarios import load_scenario, run_scenario
 
 SCENARIO = "walk-push"
