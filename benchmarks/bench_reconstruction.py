@@ -1,4 +1,4 @@
-"""Benchmark the KinectFusion pipeline (vbdrake.vision.tsdf, numpy + OpenCV primitives)
+"""Benchmark the KinectFusion pipeline (vbdrake.perception.tsdf, numpy + OpenCV primitives)
 against OpenCV 5's own TSDF volume and ICP odometry (cv2.Volume, cv2.Odometry), on the
 same recorded stereo frames of a reconstruct scenario, at equal voxel size.
 
@@ -15,7 +15,7 @@ the frames through:
 - both again with the true camera poses (fusion and raycast only: no tracking);
 - with ``--hash``, OpenCV's hashed TSDF (cv2.VolumeType_HashTSDF) as well.
 
-Stereo (the scenario's matcher, :func:`vbdrake.vision.stereo.depth_from_pair`) is timed on
+Stereo (the scenario's matcher, :func:`vbdrake.perception.stereo.depth_from_pair`) is timed on
 the recorded grey pairs and is the same for every variant. Printed per variant: the median
 per-frame time of each stage (stereo, filter = bilateral filter and pyramid, track = ICP or
 cv2.Odometry, integrate, raycast), the per-frame total with stereo (median and p95 over the
@@ -39,7 +39,7 @@ import numpy as np
 def record(scenario):
     from pydrake.systems.analysis import Simulator
 
-    from vbdrake.vision import reconstruction_experiment as rx
+    from vbdrake.perception import experiment as rx
 
     built = rx.build(scenario, None)
     sim = Simulator(built.diagram)
@@ -50,8 +50,8 @@ def record(scenario):
 
 def stereo_times(frames, scenario) -> list[float]:
     """ms per frame of the stereo stage on the recorded grey pairs (what StereoDepth times)."""
-    from vbdrake.vision import reconstruction_experiment as rx
-    from vbdrake.vision import stereo as st
+    from vbdrake.perception import experiment as rx
+    from vbdrake.perception import stereo as st
 
     cfg = scenario.reconstruction
     block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
@@ -68,8 +68,8 @@ def stereo_times(frames, scenario) -> list[float]:
 def surface_metrics(points, frames, scenario, volume_like):
     from scipy.spatial import cKDTree
 
-    from vbdrake.vision import reconstruction_experiment as rx
-    from vbdrake.vision import scenes
+    from vbdrake.perception import experiment as rx
+    from vbdrake.perception import scenes
 
     cfg = scenario.reconstruction
     intr = rx.intrinsics_of(cfg)
@@ -85,9 +85,9 @@ def surface_metrics(points, frames, scenario, volume_like):
 
 
 def run_ours(frames, scenario, tracked: bool):
-    from vbdrake.vision import reconstruction_experiment as rx
-    from vbdrake.vision import tsdf
-    from vbdrake.vision.mesh import volume_mesh
+    from vbdrake.perception import experiment as rx
+    from vbdrake.perception import tsdf
+    from vbdrake.perception.mesh import volume_mesh
 
     cfg = scenario.reconstruction
     intr = rx.intrinsics_of(cfg)
@@ -118,7 +118,7 @@ def run_ours(frames, scenario, tracked: bool):
 def run_opencv(frames, scenario, tracked: bool, hashed: bool = False):
     import cv2
 
-    from vbdrake.vision import reconstruction_experiment as rx
+    from vbdrake.perception import experiment as rx
 
     cfg = scenario.reconstruction
     intr = rx.intrinsics_of(cfg)

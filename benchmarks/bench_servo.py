@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     st = pstats.Stats(pr).stats
     est_total = mpc = 0.0
     for (file, _, func), (_, _, tt, ct, _) in st.items():
-        if "vision/features.py" in file and func == "_update":
+        if "servo/features.py" in file and func == "_update":
             est_total = ct  # pulling the image renders it: rendering + detection
         elif "locomotion/mpc.py" in file and func == "solve":
             mpc = ct

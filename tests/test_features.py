@@ -18,14 +18,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from vbdrake.parameters import CameraParameters, WalkingParameters
-from vbdrake.vision.features import (
+from vbdrake.servo.features import (
     FeatureEstimator,
     PosterConfig,
     add_poster,
     detect_corners,
     features_from_corners,
 )
-from vbdrake.vision.servo import camera_pose, project
+from vbdrake.servo.model import camera_pose, project
 
 CAM = CameraParameters()
 H = WalkingParameters().com_height

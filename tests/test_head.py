@@ -8,11 +8,11 @@ from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from vbdrake.head import HeadFrame, head_pose
 from vbdrake.parameters import CameraParameters
+from vbdrake.perception import stereo as st
 from vbdrake.scenarios import load_scenario
-from vbdrake.vision import stereo as st
-from vbdrake.vision.head import HeadFrame, head_pose
-from vbdrake.vision.servo import camera_pose, mount_offset
+from vbdrake.servo.model import camera_pose, mount_offset
 
 
 def test_head_pose_is_the_mount_turned_with_the_trunk():

@@ -133,7 +133,7 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
 def test_marker_textures_made_at_run_time_go_to_the_cache(monkeypatch, tmp_path):
     import cv2
 
-    from vbdrake.vision.features import TARGETS_DIR, PosterConfig, make_marker_texture, marker_texture
+    from vbdrake.servo.features import TARGETS_DIR, PosterConfig, make_marker_texture, marker_texture
 
     monkeypatch.setenv("VBDRAKE_CACHE", str(tmp_path))
     committed = marker_texture(PosterConfig())  # the default poster's: shipped in models/targets

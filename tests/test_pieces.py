@@ -26,9 +26,9 @@ from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
+from vbdrake.servo.model import camera_pose, image_bounds, project
+from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
-from vbdrake.vision.servo import camera_pose, image_bounds, project
-from vbdrake.vision.servo_systems import VisualServoPiece
 
 CAM = CameraParameters()
 P = WalkingParameters()

@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
+from vbdrake.perception import mesh, scenes, stereo as st
 from vbdrake.scenarios import load_scenario, run_scenario
-from vbdrake.vision import mesh, scenes, stereo as st
 
 SCENES = {"floor": "reconstruct-floor", "stairs": "reconstruct-stairs"}
 FAST = ["reconstruction.camera_period=0.2"]
@@ -110,8 +110,8 @@ def test_drake_depth_is_the_analytic_scene():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from vbdrake.vision.reconstruction_experiment import intrinsics_of
-    from vbdrake.vision.reconstruction_systems import add_stereo_cameras, image_array, stereo_head
+    from vbdrake.perception.experiment import intrinsics_of
+    from vbdrake.perception.systems import add_stereo_cameras, image_array, stereo_head
 
     cfg = load_scenario("reconstruct-stairs").reconstruction
     b = DiagramBuilder()
@@ -148,8 +148,8 @@ def test_estimator_flags_a_frame_without_depth():
     the status port; nothing raises and the pose stays."""
     from pydrake.systems.analysis import Simulator
 
-    from vbdrake.vision.reconstruction_experiment import initial_camera_pose, intrinsics_of, volume_bounds
-    from vbdrake.vision.reconstruction_systems import StereoFrame, TsdfEstimator
+    from vbdrake.perception.experiment import initial_camera_pose, intrinsics_of, volume_bounds
+    from vbdrake.perception.systems import StereoFrame, TsdfEstimator
 
     sc = load_scenario("reconstruct-floor", ["reconstruction.width=160", "reconstruction.height=120"])
     intr = intrinsics_of(sc.reconstruction)

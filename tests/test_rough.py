@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from vbdrake.perception import scenes
 from vbdrake.scenarios import load_scenario, run_scenario
 from vbdrake.terrain.experiment import true_height
-from vbdrake.vision import scenes
 from vbdrake.viz.plots import read_trajectory
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from vbdrake.locomotion.support import signed_distance_to_polygon
 from vbdrake.parameters import CameraParameters, WalkingParameters
-from vbdrake.vision.servo import (
+from vbdrake.servo.model import (
     back_project,
     camera_pose,
     feature_prediction_map,
@@ -146,7 +146,7 @@ def test_mean_velocity_limit_bounds_the_displacement_over_each_window():
 
 def test_rotated_features_are_those_of_the_rotated_camera():
     """rotate_features: the features a camera turned about its optical centre sees (exact)."""
-    from vbdrake.vision.servo import rot_z, rotate_features
+    from vbdrake.servo.model import rot_z, rotate_features
 
     R_A, p = camera_pose((0.2, -0.1), 0.05, CAM, H)
     # B: the same centre, pitched 3 deg more and rolled 2 deg.
@@ -164,7 +164,7 @@ def test_ibvs_with_the_desired_interaction_matrix_converges_and_is_well_conditio
     """L_e^ = L(s*, Z*) (Dune et al.'s decoupled scheme here): the planar IBVS still converges
     from 2 m away, and L G at the goal is ten times better conditioned than at the start, where
     lateral motion and yaw are nearly indistinguishable."""
-    from vbdrake.vision.servo import interaction_estimate
+    from vbdrake.servo.model import interaction_estimate
 
     s_star, Z_star = project(CORNERS, *camera_pose((2.0, 0.5), 0.0, CAM, H))
     pose, yaw = np.zeros(2), 0.0
@@ -190,7 +190,7 @@ def test_ibvs_with_the_desired_interaction_matrix_converges_and_is_well_conditio
 def test_convergence_is_when_the_error_comes_below_to_stay():
     """steps_to_converge counts the landings until the error is below the threshold for good;
     a dip below that does not last counts only as first_below; ending above is not converged."""
-    from vbdrake.vision.servo_experiment import convergence
+    from vbdrake.servo.experiment import convergence
 
     t = np.arange(0.0, 10.0, 0.5)
     err = np.array([0.5, 0.4, 0.3, 0.1, 0.01, 0.05, 0.03, 0.015, 0.01, 0.01] + [0.005] * 10)
@@ -284,7 +284,7 @@ def test_stop_terms_see_the_final_stance():
     from vbdrake.locomotion.cart_table import prediction_matrices
     from vbdrake.locomotion.gait import initial_state
     from vbdrake.locomotion.problem import HorizonProblem
-    from vbdrake.vision.servo import (
+    from vbdrake.servo.model import (
         FinalStanceRestTerm,
         VisualFeatureTerm,
         final_stance_samples,

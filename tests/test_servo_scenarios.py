@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from vbdrake.scenarios import load_scenario, run_scenario
-from vbdrake.vision.servo import image_bounds
 from vbdrake.parameters import CameraParameters
+from vbdrake.scenarios import load_scenario, run_scenario
+from vbdrake.servo.model import image_bounds
 from vbdrake.viz.plots import read_trajectory
 
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from vbdrake.vision import icp, mesh, scenes, stereo as st, tsdf
+from vbdrake.perception import icp, mesh, scenes, stereo as st, tsdf
 
 INTR = st.Intrinsics.from_fov(160, 120, math.radians(45.0))
 

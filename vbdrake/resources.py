@@ -8,7 +8,7 @@ checkout (``pip install -e .``, or ``PYTHONPATH`` on the checkout) reads them wh
 Each function below tries the installed package first (``importlib.resources``), then the
 checkout.
 
-What vbdrake makes at run time (the marker textures of :mod:`vbdrake.vision.features`) goes to
+What vbdrake makes at run time (the marker textures of :mod:`vbdrake.servo.features`) goes to
 :func:`cache_dir`, never into the installed tree.
 """
 
@@ -63,7 +63,7 @@ def targets_dir() -> Path:
 
 def checkout_models_dir() -> Path:
     """``models/`` of the source checkout: where the generators of committed files
-    (``python -m vbdrake.control.humanoid_model``, ``python -m vbdrake.vision.scenes``) write.
+    (``python -m vbdrake.control.humanoid_model``, ``python -m vbdrake.perception.scenes``) write.
     Raises outside a checkout, rather than rewrite an installed package."""
     if not (_CHECKOUT / "pyproject.toml").is_file() or not (_CHECKOUT / "models").is_dir():
         raise FileNotFoundError(

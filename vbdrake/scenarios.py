@@ -21,12 +21,12 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
+from vbdrake.control.config import HumanoidConfig
 from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import WalkingParameters
-from vbdrake.control.config import HumanoidConfig
+from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.planning.config import PlannerConfig
-from vbdrake.vision.config import ReconstructionConfig
-from vbdrake.vision.servo_config import ServoConfig
+from vbdrake.servo.config import ServoConfig
 from vbdrake.terrain.config import RoughTerrainConfig
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
@@ -56,8 +56,8 @@ KIND_MODULES = {
     "walking": "vbdrake.scenarios",
     "planner": "vbdrake.planning.experiment",
     "humanoid": "vbdrake.control.experiment",
-    "reconstruct": "vbdrake.vision.reconstruction_experiment",
-    "servo": "vbdrake.vision.servo_experiment",
+    "reconstruct": "vbdrake.perception.experiment",
+    "servo": "vbdrake.servo.experiment",
     "rough": "vbdrake.terrain.experiment",
 }
 

@@ -2,7 +2,7 @@
 height and tilt, and how high the swing foot must go on its way there.
 
 The height map is a grid of the ground's height z(x, y) in world, NaN where unknown (the
-:class:`~vbdrake.vision.reconstruction_systems.HeightMap` of the TSDF). A foothold is safe when
+:class:`~vbdrake.perception.systems.HeightMap` of the TSDF). A foothold is safe when
 the whole sole, grown by ``edge_margin``, lies on known cells that fit one plane to within
 ``flat_tolerance`` and that plane is tilted less than ``max_tilt``: no landing half on an edge,
 none on unknown ground.

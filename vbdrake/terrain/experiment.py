@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from vbdrake.control import humanoid_model as hm
+from vbdrake.perception import scenes
+from vbdrake.perception import stereo as st
 from vbdrake.scenarios import BuiltDiagram
-from vbdrake.vision import scenes
-from vbdrake.vision import stereo as st
 
 
 def posture(scenario) -> dict:
@@ -55,7 +55,7 @@ def map_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
 def add_terrain(plant, scene_graph, cfg, friction: float = hm.SOLE_FRICTION) -> list:
     """The ground (a half-space) and the scene's boxes as collision geometry welded to the
     world; their textured visuals for the cameras and Meshcat go to SceneGraph
-    (:func:`vbdrake.vision.scenes.add_scene`). Returns the boxes."""
+    (:func:`vbdrake.perception.scenes.add_scene`). Returns the boxes."""
     from pydrake.geometry import Box, HalfSpace
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.plant import CoulombFriction
@@ -86,7 +86,7 @@ def true_height(boxes, x, y) -> np.ndarray:
 def add_head_cameras(builder, plant, scene_graph, intr: st.Intrinsics):
     """Two RgbdSensors on the humanoid's head at its camera frames (rectified by
     construction: same orientation, the baseline along the image x axis)."""
-    from vbdrake.vision.head import add_body_cameras
+    from vbdrake.head import add_body_cameras
 
     sensors = add_body_cameras(builder, plant, scene_graph, intr.camera_info(),
                                {"left_camera": hm.LEFT_CAMERA, "right_camera": hm.RIGHT_CAMERA})
@@ -140,7 +140,7 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
     systems = {"plant": plant, "wbc": wbc, "q0": q0, "boxes": boxes, "stubs": stubs,
                "scene_graph": scene_graph}
     if rough.perception:
-        from vbdrake.vision.reconstruction_systems import StereoDepth, TsdfEstimator
+        from vbdrake.perception.systems import StereoDepth, TsdfEstimator
 
         scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
         intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
@@ -300,9 +300,9 @@ def write_outputs(out: Path, scenario, table, context, built, meshcat=None) -> N
                         f"{s['z_planned']:.4f}", f"{s['z_true']:.4f}", f"{s['z_sole']:.4f}"])
     est = built.systems.get("estimator")
     if est is not None:
-        from vbdrake.vision.mesh import volume_mesh, write_ply
-        from vbdrake.vision.reconstruction_experiment import draw_mesh
-        from vbdrake.vision.reconstruction_systems import heightmap_of
+        from vbdrake.perception.experiment import draw_mesh
+        from vbdrake.perception.mesh import volume_mesh, write_ply
+        from vbdrake.perception.systems import heightmap_of
 
         hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
         np.savez_compressed(out / "heightmap.npz", x=hmap.x, y=hmap.y, z=hmap.z)
@@ -343,7 +343,7 @@ def plot_rough(path, scenario, table, built) -> None:
                        label="true terrain (y = 0.1)")
     est = built.systems.get("estimator")
     if est is not None:
-        from vbdrake.vision.reconstruction_systems import heightmap_of
+        from vbdrake.perception.systems import heightmap_of
 
         hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
         j = int(np.argmin(np.abs(hmap.y - 0.1)))

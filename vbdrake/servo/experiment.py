@@ -24,17 +24,17 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
+from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters
 from vbdrake.scenarios import BuiltDiagram, build_reduced_diagram
-from vbdrake.vision.features import (
+from vbdrake.servo.features import (
     PosterConfig,
     add_poster,
     detect_corners,
     features_from_corners,
 )
-from vbdrake.vision.servo import camera_pose, project, rot_z, rotate_features
-from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.vision.servo_systems import FeatureStabilizer, VisualServoPiece, head_camera
+from vbdrake.servo.model import camera_pose, project, rot_z, rotate_features
+from vbdrake.servo.systems import FeatureStabilizer, VisualServoPiece, head_camera
 
 RENDERER = "vtk"
 
@@ -97,7 +97,7 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
         raise ValueError(f"servo.scheme must be coupled, decoupled or compare, got {cfg.scheme!r}")
     decoupled = cfg.scheme == "decoupled"
     from vbdrake.locomotion.systems import WalkingPatternGenerator
-    from vbdrake.vision.servo_systems import DecoupledVisualServo
+    from vbdrake.servo.systems import DecoupledVisualServo
 
     gen = (WalkingPatternGenerator(decoupled_walking(params, cfg),
                                    initial_com_xy=scenario.initial_com,
@@ -105,13 +105,13 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
            else _coupled_generator(scenario, cam, s_star, poster))
 
     def customize(builder, built):
-        from vbdrake.vision.features import FeatureEstimator
+        from vbdrake.servo.features import FeatureEstimator
 
         sg = builder.AddNamedSystem("scene_graph", SceneGraph())
         sg.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
         add_poster(sg, poster)
         if cfg.occlusions:
-            from vbdrake.vision.servo_systems import Occluder
+            from vbdrake.servo.systems import Occluder
 
             occ = builder.AddNamedSystem("occluder", Occluder(
                 sg, cfg.occlusions, poster.center, scenario.initial_com))
@@ -192,7 +192,7 @@ def _head_camera(builder, plant, scene_graph, cam: CameraParameters):
     """An RgbdSensor at the humanoid's left camera frame on its head, with the servo camera's
     intrinsics (those the FeatureEstimator normalizes with)."""
     from vbdrake.control import humanoid_model as hm
-    from vbdrake.vision.head import add_body_cameras
+    from vbdrake.head import add_body_cameras
 
     return add_body_cameras(builder, plant, scene_graph,
                             CameraInfo(cam.width, cam.height, cam.fov_y),
@@ -252,8 +252,8 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
         humanoid_columns,
         humanoid_metrics,
     )
+    from vbdrake.servo.features import FeatureEstimator
     from vbdrake.terrain.systems import CameraPoses
-    from vbdrake.vision.features import FeatureEstimator
 
     cfg = scenario.servo
     if cfg.scheme != "coupled":

@@ -2,7 +2,7 @@
 reconstructs the ground ahead while the robot walks (thesis ch. 6.2, Figs. 6.2-6.4).
 
 Diagram: the reduced walking diagram (:func:`vbdrake.scenarios.build_reduced_diagram`) plus a
-SceneGraph with the textured scene (:mod:`vbdrake.vision.scenes`), :func:`~vbdrake.vision.reconstruction_systems.stereo_head`
+SceneGraph with the textured scene (:mod:`vbdrake.perception.scenes`), :func:`~vbdrake.perception.systems.stereo_head`
 (the head follows the CoM), two RgbdSensors, :class:`StereoDepth`, :class:`TsdfEstimator`
 and a :class:`FrameRecorder` (ground truth for the metrics).
 
@@ -12,7 +12,7 @@ Files (beside the walking ones): ``metrics.json`` with the reconstruction metric
 ``reconstruction.png`` (Fig. 6.2: the left image, the disparity, the raycast surface),
 ``heightmap.png`` and ``tracking.png``.
 
-The metrics, all against the scene's true geometry (:mod:`vbdrake.vision.scenes`):
+The metrics, all against the scene's true geometry (:mod:`vbdrake.perception.scenes`):
 ``surface_error_mean_m`` / ``_p95_m``: distance of the mesh vertices inside the region of
 interest (seen within ``roi_distance`` of the camera in some frame) to the true surface;
 ``completeness``: fraction of the true surface inside the region of interest with a mesh
@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vbdrake.perception import scenes
+from vbdrake.perception import stereo as st
+from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.scenarios import BuiltDiagram, build_reduced_diagram
-from vbdrake.vision import scenes
-from vbdrake.vision import stereo as st
-from vbdrake.vision.config import ReconstructionConfig
 
 
 def intrinsics_of(cfg: ReconstructionConfig) -> st.Intrinsics:
@@ -77,7 +77,7 @@ def volume_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
 def build(scenario, meshcat=None) -> BuiltDiagram:
     from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, SceneGraph
 
-    from vbdrake.vision.reconstruction_systems import (
+    from vbdrake.perception.systems import (
         FrameRecorder,
         StereoDepth,
         TsdfEstimator,
@@ -177,7 +177,7 @@ def evaluate(scenario, built) -> dict:
     """Metrics and the arrays the output files need."""
     from scipy.spatial import cKDTree
 
-    from vbdrake.vision.mesh import volume_mesh
+    from vbdrake.perception.mesh import volume_mesh
 
     cfg = scenario.reconstruction
     intr = intrinsics_of(cfg)
@@ -266,7 +266,7 @@ def step_heights(hm, cfg: ReconstructionConfig) -> list[dict]:
 # Files
 # ----------------------------------------------------------------------------------------
 def write_outputs(out: Path, scenario, built, ev: dict, meshcat=None) -> None:
-    from vbdrake.vision.mesh import write_ply
+    from vbdrake.perception.mesh import write_ply
 
     V, T = ev["mesh"]
     write_ply(out / "surface.ply", V, T)

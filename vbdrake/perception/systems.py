@@ -17,15 +17,15 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from vbdrake.vision import stereo as st
-from vbdrake.vision.head import HeadFrame
-from vbdrake.vision.config import ReconstructionConfig
+from vbdrake.head import HeadFrame
+from vbdrake.perception import stereo as st
+from vbdrake.perception.config import ReconstructionConfig
 
 
 def stereo_head(scene_graph, cfg: ReconstructionConfig, com_height: float) -> HeadFrame:
-    """The stereo head on the walking cart-table robot (:class:`~vbdrake.vision.head.HeadFrame`
-    with :func:`vbdrake.vision.stereo.head_mount`): the left and right cameras at
-    :func:`vbdrake.vision.stereo.X_HC`, their true poses on ``X_WC_left`` / ``X_WC_right``."""
+    """The stereo head on the walking cart-table robot (:class:`~vbdrake.head.HeadFrame`
+    with :func:`vbdrake.perception.stereo.head_mount`): the left and right cameras at
+    :func:`vbdrake.perception.stereo.X_HC`, their true poses on ``X_WC_left`` / ``X_WC_right``."""
     return HeadFrame(scene_graph, st.head_mount(cfg, com_height),
                      {side: st.X_HC(cfg, side) for side in ("left", "right")}, name="stereo_head")
 
@@ -89,7 +89,7 @@ class StereoDepth(LeafSystem):
     when ``camera_noise`` is on (Gaussian noise and motion blur: the simulated camera, not the
     algorithm), matched with OpenCV (``matcher``: block matching by default, the most
     accurate and fastest here, REFERENCE.md section 4) and converted to depth Z = fx B / d;
-    pixels at depth discontinuities are dropped (:func:`vbdrake.vision.stereo.remove_depth_edges`).
+    pixels at depth discontinuities are dropped (:func:`vbdrake.perception.stereo.remove_depth_edges`).
     ``depth`` is an ImageDepth32F (m, NaN unknown, beyond ``max_depth`` dropped); ``frame``
     the :class:`StereoFrame` (with the capture time). ``stereo_ms`` lists the matching times.
     """
@@ -154,7 +154,7 @@ class StereoDepth(LeafSystem):
 
 
 class TsdfEstimator(LeafSystem):
-    """KinectFusion on the stereo depth (thesis 6.2; :class:`vbdrake.vision.tsdf.KinectFusion`).
+    """KinectFusion on the stereo depth (thesis 6.2; :class:`vbdrake.perception.tsdf.KinectFusion`).
 
     .. pydrake_system::
 
@@ -211,7 +211,7 @@ class TsdfEstimator(LeafSystem):
                                        self._calc_heightmap, prerequisites_of_calc=ticket)
 
     def _new_pipeline(self):
-        from vbdrake.vision.tsdf import KinectFusion, TsdfVolume
+        from vbdrake.perception.tsdf import KinectFusion, TsdfVolume
 
         cfg = self._cfg
         vol = TsdfVolume(self._bounds[0], self._bounds[1], cfg.voxel_size, cfg.truncation,

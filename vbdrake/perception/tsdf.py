@@ -25,7 +25,7 @@ import math
 import numba as nb
 import numpy as np
 
-from vbdrake.vision.stereo import Intrinsics
+from vbdrake.perception.stereo import Intrinsics
 
 
 # ----------------------------------------------------------------------------------------
@@ -659,7 +659,7 @@ class KinectFusion:
         odometry prediction, e.g. the robot's kinematics); None: the constant-velocity guess."""
         import time
 
-        from vbdrake.vision.icp import downsample_maps, icp_frame_to_model
+        from vbdrake.perception.icp import downsample_maps, icp_frame_to_model
 
         times = {}
         valid = float(np.isfinite(depth).mean())

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from vbdrake.vision.config import ReconstructionConfig
+from vbdrake.perception.config import ReconstructionConfig
 
 
 @dc.dataclass(frozen=True)
@@ -92,8 +92,8 @@ def head_mount(cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
 
 
 def X_WH_from_com(com_xyz, yaw: float, cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
-    """The stereo head's pose (:func:`vbdrake.vision.head.head_pose` with :func:`head_mount`)."""
-    from vbdrake.vision.head import head_pose
+    """The stereo head's pose (:func:`vbdrake.head.head_pose` with :func:`head_mount`)."""
+    from vbdrake.head import head_pose
 
     return head_pose(com_xyz, yaw, head_mount(cfg, com_height))
 

@@ -1,4 +1,5 @@
-"""Scenario configuration of the vision experiments (thesis ch. 4 and 6); no Drake import."""
+"""Scenario configuration of the reconstruction experiments (thesis ch. 6): the scenes, the
+stereo matcher, the TSDF; no Drake import."""
 
 import dataclasses as dc
 import math

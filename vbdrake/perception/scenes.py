@@ -11,7 +11,7 @@ The same boxes are the ground truth of the metrics: :func:`scene_signed_distance
 the union of the floor half-space and the boxes) and :func:`sample_scene_surface` (points on the
 exposed surface).
 
-``python -m vbdrake.vision.scenes`` rewrites the textures and the floor OBJ in
+``python -m vbdrake.perception.scenes`` rewrites the textures and the floor OBJ in
 ``models/scenes`` (grey PNGs, deterministic, about 0.6 MB in all).
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vbdrake import resources
-from vbdrake.vision.config import ReconstructionConfig, SceneObject
+from vbdrake.perception.config import ReconstructionConfig, SceneObject
 
 SCENES_DIR = resources.scenes_dir()
 FLOOR_OBJ = SCENES_DIR / "floor.obj"

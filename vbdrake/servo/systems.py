@@ -12,6 +12,7 @@ from pydrake.geometry import FramePoseVector, GeometryFrame
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from vbdrake.head import HeadFrame
 from vbdrake.locomotion.constraints import (
     ComVelocityLimit,
     MeanVelocityLimit,
@@ -21,8 +22,7 @@ from vbdrake.locomotion.gait import plan_state_at
 from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
-from vbdrake.vision.head import HeadFrame
-from vbdrake.vision.servo import (
+from vbdrake.servo.model import (
     camera_in_head,
     FinalStanceRestTerm,
     ImageVisibilityConstraint,
@@ -39,7 +39,7 @@ from vbdrake.vision.servo import (
 
 def head_camera(scene_graph, cam: CameraParameters) -> HeadFrame:
     """The reduced robot's head frame with the servo's camera mounted on it
-    (:class:`~vbdrake.vision.head.HeadFrame`: the mount offset of
+    (:class:`~vbdrake.head.HeadFrame`: the mount offset of
     :class:`~vbdrake.parameters.CameraParameters`, the camera at X_HC = (R_MC, 0), named
     ``camera``)."""
     return HeadFrame(scene_graph, mount_offset(cam), {"camera": camera_in_head(cam)}, name="head")
@@ -59,7 +59,7 @@ class ServoMemory:
 class VisualServoPiece(Piece):
     """The coupled visual servo (thesis eq. 4.17), a piece of
     :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`: the visual error over the
-    horizon in the position QP instead of a reference velocity (:class:`~vbdrake.vision.servo.
+    horizon in the position QP instead of a reference velocity (:class:`~vbdrake.servo.model.
     VisualFeatureTerm`), the walking speed bounded (forward its mean over a step,
     :class:`~vbdrake.locomotion.constraints.MeanVelocityLimit`; sideways the instantaneous velocity,
     :class:`~vbdrake.locomotion.constraints.ComVelocityLimit`, above the sway's peak), the predicted
@@ -83,7 +83,7 @@ class VisualServoPiece(Piece):
     when the robot walks. ``damping_weight``: that damping while servoing (eq. 4.17 has none;
     with one, the visual gradient is balanced by a velocity penalty and the robot approaches
     the goal as a first-order lag instead of at its speed limit; without one, goals to the side
-    make the first steps' QPs infeasible, :class:`~vbdrake.vision.servo_config.ServoConfig`).
+    make the first steps' QPs infeasible, :class:`~vbdrake.servo.config.ServoConfig`).
     Without it the piece adds its terms to another velocity owner's (a planner's field).
 
     ``owns_yaw`` (default): the piece owns the ``yaw_target`` slot: the yaw QP tracks Theta^0 =
@@ -254,7 +254,7 @@ class DecoupledVisualServo(LeafSystem):
     (``support_phase`` standing, the CoM at rest) with the error above the threshold again,
     it servos again from a fresh sway estimate.
 
-    ``interaction``: the estimate L_e^ of eq. 4.3-4.5 (:func:`~vbdrake.vision.servo.
+    ``interaction``: the estimate L_e^ of eq. 4.3-4.5 (:func:`~vbdrake.servo.model.
     interaction_estimate`). ``desired`` (default), L at s* and the depths Z* seen from the
     goal: for the planar twist, a small target far away makes lateral motion and yaw nearly
     indistinguishable (L G's smallest singular value is 0.002 at 5 m from the 0.225 m marker,
@@ -363,7 +363,7 @@ class FeatureStabilizer(LeafSystem):
     hundredths), and the model's camera is fixed to the trunk frame (R_WC = R_z(yaw) R_MC). From
     the camera's orientation in the robot's kinematics (``X_WC``) at the time of the image and
     the generator's trunk yaw then, each feature's bearing is rotated into the model camera at
-    the same optical centre (:func:`~vbdrake.vision.servo.rotate_features`); the head's
+    the same optical centre (:func:`~vbdrake.servo.model.rotate_features`); the head's
     translation is left in (it is where the robot is).
 
     .. pydrake_system::

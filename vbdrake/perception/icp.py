@@ -19,7 +19,7 @@ import math
 import numba as nb
 import numpy as np
 
-from vbdrake.vision.stereo import Intrinsics
+from vbdrake.perception.stereo import Intrinsics
 
 
 def skew(w) -> np.ndarray:

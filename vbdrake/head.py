@@ -1,7 +1,7 @@
 """The reduced robot's head: one frame H that follows the cart-table CoM, yawed with the
 trunk, with the cameras mounted on it. One place for the head's pose, used by the visual
-servo's camera (:func:`vbdrake.vision.servo.camera_pose`) and the stereo head of the
-reconstruction (:func:`vbdrake.vision.stereo.X_WH_from_com`). The humanoid's cameras ride its
+servo's camera (:func:`vbdrake.servo.model.camera_pose`) and the stereo head of the
+reconstruction (:func:`vbdrake.perception.stereo.X_WH_from_com`). The humanoid's cameras ride its
 head body instead (:func:`add_body_cameras`).
 
     X_WH = (Rz(yaw), c + Rz(yaw) m)

@@ -78,7 +78,7 @@ def surface_nets(F: np.ndarray, valid: np.ndarray, origin, voxel_size: float):
 
 
 def volume_mesh(volume, min_weight: float = 0.0):
-    """The zero level set of a :class:`vbdrake.vision.tsdf.TsdfVolume` over voxels fused with
+    """The zero level set of a :class:`vbdrake.perception.tsdf.TsdfVolume` over voxels fused with
     more than ``min_weight``."""
     valid = np.isfinite(volume.tsdf) & (volume.weight > min_weight)
     return surface_nets(np.nan_to_num(volume.tsdf), valid, volume.origin, volume.voxel_size)

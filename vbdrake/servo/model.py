@@ -31,9 +31,9 @@ def mount_offset(cam: CameraParameters) -> np.ndarray:
 
 def camera_pose(com_xy, yaw: float, cam: CameraParameters, com_height: float):
     """(R_WC, p_WC) of the head camera for the CoM at (x, y, com_height) and the trunk yaw:
-    the head at :func:`vbdrake.vision.head.head_pose` with the camera mount, the camera at
+    the head at :func:`vbdrake.head.head_pose` with the camera mount, the camera at
     (R_MC, 0) in it."""
-    from vbdrake.vision.head import head_pose
+    from vbdrake.head import head_pose
 
     X = head_pose((com_xy[0], com_xy[1], com_height), yaw, mount_offset(cam))
     return X[:3, :3] @ cam.R_MC(), X[:3, 3]
