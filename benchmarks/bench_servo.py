@@ -48,9 +48,9 @@ def main(argv=None) -> int:
     st = pstats.Stats(pr).stats
     est_total = mpc = 0.0
     for (file, _, func), (_, _, tt, ct, _) in st.items():
-        if "vision/features.py" in file and func == "_update":
+        if "servo/features.py" in file and func == "_update":
             est_total = ct  # pulling the image renders it: rendering + detection
-        elif "locomotion/herdt.py" in file and func == "solve":
+        elif "locomotion/mpc.py" in file and func == "solve":
             mpc = ct
     frames = m["sim_time_s"] / 0.1
     detection = m["detector_ms"]["median"] * 1e-3 * frames

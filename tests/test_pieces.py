@@ -26,9 +26,9 @@ from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
+from vbdrake.servo.model import camera_pose, image_bounds, project
+from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
-from vbdrake.vision.servo import camera_pose, image_bounds, project
-from vbdrake.vision.servo_systems import VisualServoPiece
 
 CAM = CameraParameters()
 P = WalkingParameters()
@@ -209,7 +209,8 @@ def test_two_pieces_claiming_one_slot_are_refused():
 
 
 def test_pluggable_qp_refuses_two_bindings_with_one_name():
-    from vbdrake.locomotion.herdt import JerkTerm, ZmpSupportConstraint
+    from vbdrake.locomotion.constraints import ZmpSupportConstraint
+    from vbdrake.locomotion.terms import JerkTerm
 
     with pytest.raises(ValueError, match="two bindings named 'jerk'"):
         PluggableQp(4, [JerkTerm(1.0), JerkTerm(2.0)], [])

@@ -111,7 +111,7 @@ def MakeReducedStation(params: WalkingParameters | None = None, *, time_step: fl
     """The cart-table robot as a station.
 
     ``cameras`` (CameraMount with ``X_HC``) ride a head frame at ``head_mount`` (3, in the
-    trunk frame, above the CoM; :func:`vbdrake.vision.head.head_pose`). With cameras, a
+    trunk frame, above the CoM; :func:`vbdrake.head.head_pose`). With cameras, a
     SceneGraph holds the scene: ``add_scene(scene_graph)`` registers its geometry (floor,
     boxes, posters); ``occluder(builder, scene_graph)`` may add a moving panel (returns the
     system or None)."""
@@ -131,7 +131,7 @@ def MakeReducedStation(params: WalkingParameters | None = None, *, time_step: fl
         from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, SceneGraph
         from pydrake.systems.sensors import RgbdSensor
 
-        from vbdrake.vision.head import HeadFrame
+        from vbdrake.head import HeadFrame
 
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
