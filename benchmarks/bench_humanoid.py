@@ -165,14 +165,14 @@ def breakdown(duration: float, period: float) -> None:
     # The plant step alone on the same torques.
     b = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(
-        time_step=s.humanoid.plant_time_step, discrete_contact_approximation="lagged"), b)
+        time_step=s.robot.plant_time_step, discrete_contact_approximation="lagged"), b)
     hm.add_humanoid(plant)
     hm.add_ground(plant)
     plant.Finalize()
     # A plant step reads the actuation of the last controller tick strictly before it (the
     # initialization solve before the first tick): hold each from half a plant step after it.
     U = np.array(applied).T  # [initialization solve, periodic solves ...]
-    half = 0.5 * s.humanoid.plant_time_step
+    half = 0.5 * s.robot.plant_time_step
     ticks = np.arange(U.shape[1] - 1) * period
     brk = np.r_[-half, ticks + half, ticks[-1] + period + half]
     src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(

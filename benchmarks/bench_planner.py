@@ -70,11 +70,11 @@ def record_problems(ticks: int):
 
     from pydrake.systems.analysis import Simulator
 
-    from vbdrake.planning import experiment
+    from vbdrake.scenario.build import build
     from vbdrake.scenarios import load_scenario
 
     sc = load_scenario("planner-field", [f"duration={ticks * 0.1}"])
-    built = experiment.build(sc)
+    built = build(sc)
     gen = built.generator
     term = gen.mpc.position_qp.term("vector_field")
     problems, solve_s = [], []

@@ -39,9 +39,9 @@ import numpy as np
 def record(scenario):
     from pydrake.systems.analysis import Simulator
 
-    from vbdrake.perception import experiment as rx
+    from vbdrake.scenario.build import build
 
-    built = rx.build(scenario, None)
+    built = build(scenario, None)
     sim = Simulator(built.diagram)
     sim.Initialize()
     sim.AdvanceTo(scenario.duration)

@@ -2,7 +2,7 @@
 
 ``python benchmarks/bench_rough.py [--duration 8] [--scenario rough-stairs]`` runs the
 rough-terrain scenario (no Meshcat, no plots) and, side by side, its peer: the same humanoid,
-controller and walk with perception off (no cameras, no map: ``rough.perception=false``). It
+controller and walk with perception off (no cameras, no map: ``--set perception=[] --set constraints=[]``). It
 prints wall seconds per simulated second of both, the timed parts of the loop (whole-body QP,
 MPC, stereo matching, the TSDF pipeline's stages), the cost of rendering the stereo pair
 (measured apart, on the scenario's own diagram), and what is left (the plant's contact
@@ -32,7 +32,7 @@ def render_ms(name: str, repeats: int = 10) -> float:
     """Median ms to render both colour images once (new robot state each time)."""
     from pydrake.systems.framework import DiagramBuilder  # noqa: F401 (drake loaded)
 
-    from vbdrake.terrain.experiment import build
+    from vbdrake.scenario.build import build
 
     built = build(load_scenario(name))
     ctx = built.diagram.CreateDefaultContext()
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
           f"{args.scenario}, {args.duration:.0f} simulated s")
     m, wall = run(args.scenario, args.duration)
-    peer, peer_wall = run(args.scenario, args.duration, ["rough.perception=false"])
+    peer, peer_wall = run(args.scenario, args.duration, ["perception=[]", "constraints=[]"])
     sim = m["sim_time_s"]
     print(f"\n{'':42s}{'wall s / sim s':>16s}")
     print(f"{'full loop (perception on)':42s}{m['wall_per_sim_s']:16.3f}")

@@ -2,11 +2,9 @@
 # al. 2010 synthesis, eq. 5.1) from (0.5, 2.5) to the goal (-3, 0), keeping the landmark at
 # (0, 0) within phi_max of the camera axis; no localization noise.
 description: "vector field to the goal (-3, 0) keeping the landmark (0, 0) in view, no noise"
-kind: planner
 duration: 50.0
 initial_com: [0.5, 2.5]
 initial_yaw: -1.77  # facing the landmark
-planner:
-  landmark: [0.0, 0.0]
-  goal: [-3.0, 0.0]
-  phi_max: 0.5
+robot: !Reduced {}
+tasks:
+  - !Planner {landmark: [0.0, 0.0], goal: [-3.0, 0.0], phi_max: 0.5}

@@ -6,17 +6,18 @@
 # 0.013 m/s of a 0.06 m/s command). Seeds 1-20, 90 s: 57 in-place rotations and 17 of 20 at
 # the goal with it, 83 and 11 of 20 without (planner-noise: 325, 9 of 20).
 description: "planner-noise with the holonomic correction (lateral motion near the rotation locus)"
-kind: planner
 duration: 90.0
 seed: 1
 initial_com: [0.5, 2.5]
 initial_yaw: -1.77  # facing the landmark
-planner:
-  landmark: [0.0, 0.0]
-  goal: [-3.0, 0.0]
-  phi_max: 0.5
-  noise_position_std: 0.2
-  noise_yaw_std_deg: 10.0
-  holonomic: true
-  holonomic_band: 0.35
-  footstep_velocity_weight: 10.0
+robot: !Reduced {}
+tasks:
+  - !Planner
+    landmark: [0.0, 0.0]
+    goal: [-3.0, 0.0]
+    phi_max: 0.5
+    noise_position_std: 0.2
+    noise_yaw_std_deg: 10.0
+    holonomic: true
+    holonomic_band: 0.35
+    footstep_velocity_weight: 10.0

@@ -1,28 +1,26 @@
 # The humanoid walks over a 5 cm board lying across its path, from its stereo reconstruction.
 description: "walk 0.2 m/s over a 5 cm high, 0.50 m deep board across the path (stereo -> TSDF -> footholds -> MPC -> WBC)"
-kind: rough
 duration: 16.0
 control_period: 0.005
-commands:
-  - t: 0.0
-    v: [0.2, 0.0, 0.0]
-  - t: 13.0
-    v: [0.0, 0.0, 0.0]
 walking:
   # The forward reach the MPC may use (HRP-2 steps 0.3 m and more; the default 0.28 m cannot step
   # from the board's safe front to the ground beyond its occlusion shadow).
   reachability_x: [-0.28, -0.2, 0.0, 0.2, 0.32]
-rough:
-  footholds:
+robot: !Humanoid
+  # The neck tilts the head down so that the stereo pair sees the ground from about 0.3 m
+  # ahead of the feet (the cameras' own 32 deg pitch alone starts the view 1 m ahead).
+  neck_tilt_deg: 25.0
+scene:
+  terrain: floor-objects
+  objects:
+    - {position: [1.25, 0.0], z: 0.0, size: [0.5, 1.2, 0.05], yaw_deg: 0.0, texture: book_a}
+perception:
+  - !StereoTsdf
+    heightmap_cell: 0.01  # m (voxels are 8 mm)
+    camera_period: 0.2
+tasks:
+  - !Velocity {commands: [{t: 0.0, v: [0.2, 0.0, 0.0]}, {t: 13.0, v: [0.0, 0.0, 0.0]}]}
+constraints:
+  - !Footholds
     edge_margin: 0.015  # m, the sole's clearance from an edge
     sample_spacing: 0.01  # m, the map's cell
-reconstruction:
-  heightmap_cell: 0.01  # m (voxels are 8 mm)
-  scene: floor-objects
-  camera_period: 0.2
-  objects:
-    - position: [1.25, 0.0]
-      z: 0.0
-      size: [0.50, 1.2, 0.05]
-      yaw_deg: 0.0
-      texture: book_a

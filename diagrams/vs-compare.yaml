@@ -15,11 +15,12 @@
 # vs-decoupled) it takes 28 / 28 / 20 steps with lambda 0.75 / 1.0 / 1.5: the coupled scheme
 # still converges in fewer.
 description: "coupled vs decoupled visual servoing, 3 m straight ahead, run side by side"
-kind: servo
 duration: 30.0
-reference_velocity: [0.0, 0.0, 0.0]
-servo:
-  scheme: compare
-  goal: [3.0, 0.0, 0.0]
-  poster_center: [5.0, 0.0, 0.3]
-  damping_weight: 0.0
+robot: !Reduced {}
+scene:
+  posters:
+    - {center: [5.0, 0.0, 0.3], yaw: 3.141592653589793, size: 0.3}
+perception:
+  - !MarkerFeatures {}
+tasks:
+  - !Servo {scheme: compare, goal: [3.0, 0.0, 0.0], damping_weight: 0.0}

@@ -11,12 +11,17 @@
 # lateral velocity bound, which in the first step conflicts with the sway the lateral goal
 # needs, is left out (the forward mean bound stays).
 description: "vs-coupled with the visual weight 5x higher (Fig. 4.3)"
-kind: servo
 duration: 30.0
-reference_velocity: [0.0, 0.0, 0.0]
-servo:
-  scheme: coupled
-  goal: [2.0, 1.0, 0.0]
-  visual_weight: 0.5
-  zmp_tightening: 0.012
-  vy_max: .inf
+robot: !Reduced {}
+scene:
+  posters:
+    - {center: [4.0, 0.5, 0.3], yaw: 3.141592653589793, size: 0.3}
+perception:
+  - !MarkerFeatures {}
+tasks:
+  - !Servo
+    scheme: coupled
+    goal: [2.0, 1.0, 0.0]
+    visual_weight: 0.5
+    zmp_tightening: 0.012
+    vy_max: .inf

@@ -7,12 +7,17 @@
 # 0.1), and lambda is 0.75: 15 steps, 2.0 cm (lambda 0.5: 17 steps; 1.0 oscillates sideways
 # about the goal and has not converged in 30 s). vs-compare keeps eq. 3.14 alone.
 description: "decoupled visual servoing (Dune et al.) on the vs-coupled set-up"
-kind: servo
 duration: 30.0
-reference_velocity: [0.0, 0.0, 0.0]
-servo:
-  scheme: decoupled
-  goal: [2.0, 1.0, 0.0]
-  decoupled_gain: 0.75
-  decoupled_footstep_velocity_weight: 10.0
-  decoupled_velocity_weight: 0.1
+robot: !Reduced {}
+scene:
+  posters:
+    - {center: [4.0, 0.5, 0.3], yaw: 3.141592653589793, size: 0.3}
+perception:
+  - !MarkerFeatures {}
+tasks:
+  - !Servo
+    scheme: decoupled
+    goal: [2.0, 1.0, 0.0]
+    decoupled_gain: 0.75
+    decoupled_footstep_velocity_weight: 10.0
+    decoupled_velocity_weight: 0.1

@@ -414,7 +414,7 @@ def test_global_planner_sub_paths_are_admissible_optimal_primitives():
     sc = load_scenario("planner-obstacles")
     plan = make_plan(sc)
     cfg = sc.planner
-    obs = disks(cfg.obstacles)
+    obs = disks(sc.scene.obstacles)
     assert len(plan.subgoals) >= 2
     np.testing.assert_allclose(plan.subgoals[-1], GOAL)
     np.testing.assert_allclose(plan.segments[0].p, START)
@@ -480,9 +480,10 @@ def test_in_place_rotation_count():
     ("planner.phi_max=0.35", "landmark_clearance"),
 ])
 def test_bad_planner_config_is_a_clear_error(override, word):
-    sc = load_scenario("planner-field", [override])
+    """Refused where it enters: at load (the scenario's validation) or, for what only the
+    plan can judge (the path's clearance), when the plan is made."""
     with pytest.raises(ValueError, match=word):
-        make_plan(sc)
+        make_plan(load_scenario("planner-field", [override]))
 
 
 def test_cli_field_writes_the_npz_and_the_figure(tmp_path):
@@ -593,7 +594,7 @@ def test_planner_obstacles_reaches_the_goal_without_entering_an_obstacle(obstacl
     soles = [sole_polygon(x, y, yaw, foot) for x, y, yaw in zip(steps["x"], steps["y"],
                                                                 steps["yaw"])]
     com = np.column_stack([traj["com_x"], traj["com_y"]])
-    for o in sc.planner.obstacles:
+    for o in sc.scene.obstacles:
         c = np.asarray(o.center)
         assert np.min(np.hypot(*(com - c).T)) > o.radius
         for poly in soles:  # every sole corner and edge outside the disk

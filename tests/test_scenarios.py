@@ -188,10 +188,10 @@ def test_generator_ports_follow_the_gait():
     """Support-foot pose, swing reference and footstep plan agree with the support phase."""
     from pydrake.systems.analysis import Simulator
 
-    from vbdrake.scenarios import build_reduced_diagram
+    from vbdrake.scenario.build import build
 
     s = load_scenario("walk-forward", ["duration=3"])
-    rd = build_reduced_diagram(s)
+    rd = build(s)
     sim = Simulator(rd.diagram)
     gen = rd.generator
     ctx = gen.GetMyContextFromRoot(sim.get_mutable_context())

@@ -15,7 +15,7 @@
 # # Tutorial 1: the reduced walking diagram, built by hand
 #
 # This is the first thing to run. It builds, one system at a time, the diagram that
-# `vbdrake.scenarios.build_reduced_diagram` builds for you: Herdt's walking pattern
+# `vbdrake.scenario.build.build` builds for you: Herdt's walking pattern
 # generator in closed loop with the *cart-table* robot, drawn live in Meshcat, logged,
 # plotted, and checked against two physical facts.
 #
@@ -364,7 +364,7 @@ if not (velocity_ok and balance_ok):
 # %% [markdown]
 # ## Next
 #
-# `vbdrake.scenarios.build_reduced_diagram` builds this same diagram (plus a push source on
+# `vbdrake.scenario.build.build` builds this same diagram (plus a push source on
 # the plant's `external_force` input) from a YAML scenario in `diagrams/`, and
 # `vbdrake.scenarios.run_scenario` runs it and writes the CSV files, plots and metrics.
 # Try changing `REFERENCE_VELOCITY` above to `[0.1, 0.05, 0.1]` (sideways and turning), or

@@ -19,165 +19,19 @@ import re
 import shutil
 import time
 import traceback
-import typing
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
-from vbdrake.control.config import HumanoidConfig
-from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
-from vbdrake.parameters import WalkingParameters
-from vbdrake.perception.config import ReconstructionConfig
-from vbdrake.planning.config import PlannerConfig
-from vbdrake.servo.config import ServoConfig
-from vbdrake.terrain.config import RoughTerrainConfig
+from vbdrake.scenario.load import check_path, normalize_tags, resolve_key, set_path, validate
+from vbdrake.scenario.schema import Push, Scenario, VelocityCommand  # noqa: F401 (the schema)
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
-
-
-@dc.dataclass
-class VelocityCommand:
-    """From time ``t`` on, the reference velocity is ``v`` = (vx, vy, yaw rate), robot frame."""
-
-    t: float = 0.0
-    v: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-
-@dc.dataclass
-class Push:
-    """A force on the CoM, ``force`` = (fx, fy) in N (world), from ``t`` for ``duration`` s."""
-
-    t: float = 5.0
-    duration: float = 0.1
-    force: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-
-
-# Which module builds each kind of scenario: it defines ``build(scenario, meshcat) ->
-# BuiltDiagram``. Experiments add a kind here and a config block to Scenario, never a copy of
-# the runner.
-KIND_MODULES = {
-    "walking": "vbdrake.scenarios",
-    "planner": "vbdrake.planning.experiment",
-    "humanoid": "vbdrake.control.experiment",
-    "reconstruct": "vbdrake.perception.experiment",
-    "servo": "vbdrake.servo.experiment",
-    "rough": "vbdrake.terrain.experiment",
-}
-
-
-@dc.dataclass
-class Scenario:
-    name: str = ""
-    description: str = ""
-    kind: str = "walking"  # a key of KIND_MODULES
-    duration: float = 12.0  # simulated seconds
-    control_period: float = 0.005  # plant and logging rate, s
-    # A constant command until ``stop_time`` (then zero), unless ``commands`` is given.
-    reference_velocity: list[float] = dc.field(default_factory=lambda: [0.2, 0.0, 0.0])
-    stop_time: float = math.inf
-    commands: list[VelocityCommand] = dc.field(default_factory=list)
-    pushes: list[Push] = dc.field(default_factory=list)
-    walking: WalkingParameters = dc.field(default_factory=WalkingParameters)
-    initial_com: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    initial_yaw: float = 0.0
-    closed_loop: bool = True
-    seed: int = 0
-    # Fell: CoM farther than this from the support feet (the reduced model has no ground).
-    fall_distance: float = 0.6
-    planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
-    humanoid: HumanoidConfig = dc.field(default_factory=HumanoidConfig)
-    reconstruction: ReconstructionConfig = dc.field(default_factory=ReconstructionConfig)
-    servo: ServoConfig = dc.field(default_factory=ServoConfig)
-    rough: RoughTerrainConfig = dc.field(default_factory=RoughTerrainConfig)
-
-    def validate(self) -> None:
-        for key, v in _non_finite(self):  # NaN is no number; inf only where it means never
-            raise ValueError(f"{key} must be a finite number{' (or .inf)' if key in INF_OK else ''}"
-                             f", got {v!r}")
-        if self.kind not in KIND_MODULES:
-            raise ValueError(f"kind must be one of {', '.join(KIND_MODULES)}, got {self.kind!r}")
-        for name in ("duration", "control_period"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
-        self.walking.validate()
-        ratio = self.walking.sampling_period / self.control_period
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError(
-                f"control_period {self.control_period} must divide walking.sampling_period "
-                f"{self.walking.sampling_period}")
-        for label, v in [("reference_velocity", self.reference_velocity)] + [
-                (f"commands[{i}].v", c.v) for i, c in enumerate(self.commands)]:
-            if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{label} must be 3 finite numbers (vx, vy, yaw rate), got {v!r}")
-        if not self.stop_time > 0:
-            raise ValueError(f"stop_time must be positive (.inf: never), got {self.stop_time!r}")
-        times = {}
-        for i, c in enumerate(self.commands):
-            if c.t < 0:
-                raise ValueError(f"commands[{i}].t must not be negative, got {c.t!r}")
-            if c.t in times:
-                raise ValueError(f"commands[{times[c.t]}] and commands[{i}] both start at "
-                                 f"t = {c.t!r}")
-            times[c.t] = i
-        for i, p in enumerate(self.pushes):
-            if len(p.force) != 2 or p.duration <= 0:
-                raise ValueError(f"pushes[{i}] needs a finite force (fx, fy) and a positive "
-                                 f"duration, got {p!r}")
-            if p.t < 0:
-                raise ValueError(f"pushes[{i}].t must not be negative, got {p.t!r}")
-        order = sorted(range(len(self.pushes)), key=lambda i: self.pushes[i].t)
-        for i, j in zip(order[:-1], order[1:]):
-            a, b = self.pushes[i], self.pushes[j]
-            if a.t + a.duration > b.t + 1e-12:
-                raise ValueError(f"pushes[{i}] (t = {a.t:g} for {a.duration:g} s) and pushes[{j}] "
-                                 f"(t = {b.t:g}) overlap: one push at a time")
-
-    def command_schedule(self) -> list[tuple[float, np.ndarray]]:
-        """[(t, v)] sorted, piecewise constant from each t on."""
-        if self.commands:
-            sched = [(c.t, np.array(c.v, float)) for c in sorted(self.commands, key=lambda c: c.t)]
-            if sched[0][0] > 0:
-                sched.insert(0, (0.0, np.zeros(3)))
-            return sched
-        sched = [(0.0, np.array(self.reference_velocity, float))]
-        if math.isfinite(self.stop_time):
-            sched.append((self.stop_time, np.zeros(3)))
-        return sched
-
-
-# The scenario's own numbers that may be infinite (stop_time: never); the config blocks'
-# infinite values (a speed bound of .inf: none) are theirs to judge. NaN is refused anywhere.
-INF_OK = {"stop_time"}
-_OWN_BLOCKS = ("walking", "planner", "humanoid", "reconstruction", "servo", "rough")
-
-
-def _non_finite(scenario: "Scenario"):
-    """(dotted key, value) of every NaN in the scenario, and of every infinite number among its
-    own fields (not in a config block) but those of INF_OK."""
-    def visit(value, key, inf_ok):
-        if dc.is_dataclass(value) and not isinstance(value, type):
-            for f in dc.fields(value):
-                yield from visit(getattr(value, f.name), f"{key}.{f.name}", inf_ok)
-        elif isinstance(value, (list, tuple)):
-            for i, v in enumerate(value):
-                yield from visit(v, f"{key}[{i}]", inf_ok)
-        elif isinstance(value, dict):
-            for k, v in value.items():
-                yield from visit(v, f"{key}.{k}", inf_ok)
-        elif isinstance(value, float) and (math.isnan(value)
-                                           or (math.isinf(value) and not inf_ok)):
-            yield key, value
-
-    for f in dc.fields(scenario):
-        yield from visit(getattr(scenario, f.name), f.name,
-                         f.name in INF_OK or f.name in _OWN_BLOCKS)
 
 
 # ----------------------------------------------------------------------------------------
@@ -212,14 +66,7 @@ def _yaml_problem(exc) -> str:
     return text
 
 
-def _field_types(schema) -> dict:
-    try:
-        return typing.get_type_hints(schema)
-    except Exception:  # noqa: BLE001  (an annotation that does not resolve: as written)
-        return {f.name: f.type for f in dc.fields(schema)}
-
-
-def _key_part(dotted: str, part: str) -> tuple[str, list[int]]:
+def key_part(dotted: str, part: str) -> tuple[str, list[int]]:
     """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
     m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
     if not m:
@@ -232,86 +79,6 @@ def _key_part(dotted: str, part: str) -> tuple[str, list[int]]:
                              f"(0, 1, ...)")
         indices.append(int(raw))
     return m.group(1), indices
-
-
-def _check_path(schema, dotted: str) -> None:
-    """Raise ValueError if ``dotted`` names no field of the scenario schema (or indexes a field
-    that is not a list)."""
-    node = schema
-    parts = dotted.split(".")
-    for i, part in enumerate(parts):
-        base, indices = _key_part(dotted, part)
-        if not (isinstance(node, type) and dc.is_dataclass(node)):
-            raise ValueError(f"unknown scenario key {dotted!r}: {'.'.join(parts[:i])} has no fields")
-        types = _field_types(node)
-        if base not in types:
-            raise ValueError(f"unknown scenario key {dotted!r} (no field {base!r} in "
-                             f"{node.__name__}; fields: {', '.join(types)})")
-        node = types[base]
-        for k in indices:
-            if typing.get_origin(node) is not list:
-                raise ValueError(f"bad scenario key {dotted!r}: {base} is not a list (no [{k}])")
-            node = typing.get_args(node)[0]
-
-
-def _default_data(schema, name: str):
-    """The plain YAML data of field ``name``'s default (a config block: {}, the reader fills
-    in its defaults)."""
-    f = next(f for f in dc.fields(schema) if f.name == name)
-    if f.default is not dc.MISSING:
-        value = f.default
-    elif f.default_factory is not dc.MISSING:
-        value = f.default_factory()
-    else:
-        return {}
-    if dc.is_dataclass(value):
-        return {}
-    if isinstance(value, list):
-        return [dc.asdict(v) if dc.is_dataclass(v) else v for v in value]
-    return value
-
-
-def _set_path(data: dict, dotted: str, value, schema=None) -> None:
-    """Set ``dotted`` (checked by :func:`_check_path`) to ``value`` in the scenario's YAML data;
-    a field the data leaves out starts from its default. Raises ValueError for an index out of
-    range (naming the list and its length)."""
-    schema = schema or Scenario
-    steps = []  # ("field", name) and ("index", k), in order
-    for part in dotted.split("."):
-        base, indices = _key_part(dotted, part)
-        steps.append(("field", base))
-        steps += [("index", k) for k in indices]
-    node, node_schema, label = data, schema, ""
-    for n, (what, k) in enumerate(steps):
-        last = n == len(steps) - 1
-        if what == "field":
-            if not isinstance(node, dict):
-                raise ValueError(f"--set {dotted}: {label or 'the scenario'} is not a mapping "
-                                 f"in the scenario (it is {node!r})")
-            label = f"{label}.{k}" if label else k
-            if last:
-                node[k] = value
-                return
-            if k not in node or node[k] is None:
-                node[k] = (_default_data(node_schema, k) if isinstance(node_schema, type)
-                           and dc.is_dataclass(node_schema) else {})
-            types = _field_types(node_schema) if (isinstance(node_schema, type)
-                                                 and dc.is_dataclass(node_schema)) else {}
-            node, node_schema = node[k], types.get(k)
-        else:
-            if not isinstance(node, list):
-                raise ValueError(f"--set {dotted}: {label} is not a list in the scenario "
-                                 f"(it is {node!r})")
-            if k >= len(node):
-                raise ValueError(f"--set {dotted}: {label} has {len(node)} element"
-                                 f"{'' if len(node) == 1 else 's'}, no [{k}] (set the whole "
-                                 f"list: {label}=[...])")
-            label = f"{label}[{k}]"
-            if last:
-                node[k] = value
-                return
-            node_schema = typing.get_args(node_schema)[0] if typing.get_args(node_schema) else None
-            node = node[k]
 
 
 def parse_override(text: str):
@@ -338,13 +105,10 @@ def scenario_path(name_or_path: str) -> Path:
     return DIAGRAMS_DIR / f"{name_or_path}.yaml" if not path.suffix else path
 
 
-def load_scenario(name_or_path: str, overrides=()) -> Scenario:
-    """Load ``diagrams/NAME.yaml`` (or a path) and apply ``KEY=VALUE`` overrides.
-
-    Every bad input is a ValueError of one line that names it: an unknown scenario, a file
-    that is not YAML (with the line the reader stopped at) or not a mapping, an unknown key,
-    an index out of range, a value that is not YAML or not of the field's type, and what
-    :meth:`Scenario.validate` refuses."""
+def scenario_data(name_or_path: str) -> dict:
+    """The raw YAML data of ``diagrams/NAME.yaml`` (or a path): a mapping, tags kept as
+    ``_tag``. Raises ValueError (one line) for an unknown scenario, a file that is not YAML or
+    not a mapping."""
     path = scenario_path(name_or_path)
     if not path.exists():
         known = ", ".join(list_scenarios()) or "none"
@@ -360,40 +124,55 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
     if not isinstance(data, dict):
         raise ValueError(f"scenario file {path}: not a YAML mapping of scenario fields "
                          f"(key: value lines), but a {type(data).__name__}")
+    return data
+
+
+def load_scenario(name_or_path: str, overrides=()) -> Scenario:
+    """Load ``diagrams/NAME.yaml`` (or a path) and apply ``KEY=VALUE`` overrides.
+
+    Every bad input is a ValueError of one line that names it: an unknown scenario, a file
+    that is not YAML (with the line the reader stopped at) or not a mapping, an unknown key,
+    an index out of range, a value that is not YAML or not of the field's type, and what
+    :func:`vbdrake.scenario.load.validate` refuses."""
+    path = scenario_path(name_or_path)
+    data = scenario_data(name_or_path)
     for text in overrides:
         key, value = parse_override(text)
-        _check_path(Scenario, key)
-        _set_path(data, key, value)
+        key = resolve_key(data, key)  # the flat schema's keys: where their field is now
+        check_path(data, key)
+        set_path(data, key, value)
         try:  # type-check each override as it comes, so that an error names its key
-            yaml_load_typed(schema=Scenario, data=yaml_dump(data))
+            yaml_load_typed(schema=Scenario, data=yaml_dump(normalize_tags(data)))
         except Exception as exc:
             raise ValueError(f"bad value for {key}={value!r}: {str(exc).splitlines()[0]}") from None
     data.setdefault("name", path.stem)
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data))
+        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(normalize_tags(data)))
     except Exception as exc:  # the YAML reader's message names the field and the value
         raise ValueError(f"scenario {path.stem}: {str(exc).splitlines()[0]}") from None
-    scenario.validate()
+    validate(scenario)
     return scenario
 
 
 # ----------------------------------------------------------------------------------------
-# The reduced diagram
+# The diagram
 # ----------------------------------------------------------------------------------------
 @dc.dataclass
 class BuiltDiagram:
-    """A scenario's diagram and what the runner needs from it.
+    """A scenario's diagram and what the runner needs from it (made by
+    :func:`vbdrake.scenario.build.build`, which keeps the whole :class:`~vbdrake.scenario.build.
+    Assembly` in ``assembly``).
 
-    ``loggers`` must hold the standard ones of :func:`build_reduced_diagram` (com, zmp,
-    com_ref, yaw, phase, left, right, ref, push); the hooks add a kind's own outputs:
+    ``loggers`` must hold the standard ones of :func:`standard_loggers` (com, zmp,
+    com_ref, yaw, phase, left, right, ref, push); the hooks add the components' outputs:
     ``extra_columns(context) -> {column: array}`` (same length as the logs),
     ``extra_metrics(table, context) -> dict`` and ``after_run(out_dir, table, context)``
     (extra files and plots).
     """
 
     diagram: object
-    generator: WalkingPatternGenerator
-    plant: object  # has a ``com_state`` output port
+    generator: object  # the WalkingPatternGenerator
+    plant: object  # has a ``com_state`` output port (the station)
     loggers: dict
     extra_columns: object = None
     extra_metrics: object = None
@@ -403,9 +182,7 @@ class BuiltDiagram:
     # whether the scenario's reference_velocity source drives the generator (metrics.json's
     # reference_velocity is null when another system -- a servo, the planner -- does)
     reference_connected: bool = True
-
-
-ReducedDiagram = BuiltDiagram  # the reduced diagram's name in the tutorial and older code
+    assembly: object = None
 
 
 def zoh_source(times, values):
@@ -453,72 +230,6 @@ def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push
     return loggers
 
 
-def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
-    """The ``walking`` kind: the reduced diagram."""
-    return build_reduced_diagram(scenario, meshcat)
-
-
-def build_reduced_diagram(scenario: Scenario, meshcat=None, generator=None,
-                          customize=None, connect_reference: bool = True) -> BuiltDiagram:
-    """Reference velocity and push sources, the generator and the cart-table plant in a loop,
-    loggers at the control rate, and the Meshcat visualizer when ``meshcat`` is given.
-
-    ``generator``: a WalkingPatternGenerator (or subclass with extra terms) to use instead of
-    the default; ``customize(builder, built)``: called before ``Build()`` to add and connect
-    more systems (``built.systems`` holds the sources by name); it may set the hooks of the
-    returned :class:`BuiltDiagram`.
-    """
-    from vbdrake.stations import MakeReducedStation
-
-    builder = DiagramBuilder()
-    params = scenario.walking
-    gen = generator or WalkingPatternGenerator(
-        params, initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw,
-        closed_loop=scenario.closed_loop)
-    builder.AddNamedSystem("pattern_generator", gen)
-    station = MakeReducedStation(params, time_step=scenario.control_period,
-                                 initial_com_xy=scenario.initial_com)
-    plant = builder.AddNamedSystem("station", station.diagram)
-    sched = scenario.command_schedule()
-    ref = builder.AddNamedSystem("reference_velocity", zoh_source([t for t, _ in sched],
-                                                                  [v for _, v in sched]))
-    pt, pf = push_schedule(scenario)
-    push = builder.AddNamedSystem("push", zoh_source(pt, pf))
-    if connect_reference:  # else ``customize`` drives the reference (a visual servo)
-        builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(plant.GetOutputPort("com_state"), gen.get_com_state_input_port())
-    builder.Connect(gen.GetOutputPort("zmp_reference"), plant.GetInputPort("zmp_reference"))
-    builder.Connect(push.get_output_port(), plant.GetInputPort("applied_force"))
-
-    loggers = standard_loggers(builder, scenario.control_period, plant.GetOutputPort("com_state"),
-                               plant.GetOutputPort("zmp"), gen, ref.get_output_port(),
-                               push.get_output_port())
-    built = BuiltDiagram(None, gen, plant, loggers,
-                         systems={"reference_velocity": ref, "push": push, "builder": builder,
-                                  "station": station},
-                         reference_connected=connect_reference)
-    if customize is not None:
-        customize(builder, built)
-    if meshcat is not None:
-        from pydrake.systems.primitives import Demultiplexer
-
-        from vbdrake.viz.meshcat_walking import WalkingMeshcatVisualizer
-
-        viz = builder.AddNamedSystem("walking_visualizer",
-                                     WalkingMeshcatVisualizer(meshcat, params.foot))
-        demux = builder.AddSystem(Demultiplexer([3, 3, 3]))  # the plant's CoM position
-        builder.Connect(plant.GetOutputPort("com_state"), demux.get_input_port())
-        builder.Connect(demux.get_output_port(0), viz.GetInputPort("com_position"))
-        builder.Connect(plant.GetOutputPort("zmp"), viz.GetInputPort("zmp"))
-        builder.Connect(gen.GetOutputPort("left_foot_pose"), viz.GetInputPort("left_foot_pose"))
-        builder.Connect(gen.GetOutputPort("right_foot_pose"), viz.GetInputPort("right_foot_pose"))
-    diagram = builder.Build()
-    diagram.set_name(f"vbdrake_{scenario.name or 'scenario'}")
-    built.diagram = diagram
-    del built.systems["builder"]
-    return built
-
-
 # ----------------------------------------------------------------------------------------
 # Running and writing results
 # ----------------------------------------------------------------------------------------
@@ -530,7 +241,7 @@ TRAJECTORY_COLUMNS = [
 SUPPORT_NAMES = {0: "double", 1: "left", 2: "right"}
 
 
-def trajectory_table(rd: ReducedDiagram, context) -> dict[str, np.ndarray]:
+def trajectory_table(rd: BuiltDiagram, context) -> dict[str, np.ndarray]:
     logs = {k: lg.FindLog(context) for k, lg in rd.loggers.items()}
     t = logs["com"].sample_times()
     d = {k: logs[k].data() for k in logs}
@@ -924,7 +635,7 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
     dies (killed, crashed) leaves its ``.<name>.partial-<pid>`` folder and ``out_dir`` as it
     was; the next run into ``out_dir`` renames that folder ``<out_dir>.crashed-<pid>``.
     """
-    scenario.validate()
+    validate(scenario)
     out = check_run_folder(out_dir)
     with _RunFolderLock(out):
         check_run_folder(out)  # again, under the lock
@@ -989,20 +700,18 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
     """The run itself, writing into ``out`` (the partial folder); ``state`` tells the caller
     how far it got: ``started`` (the simulation began), ``sim_time_s``, ``metrics`` (once
     computed). Returns the metrics (without ``status``)."""
-    import importlib
-
+    from vbdrake.scenario.build import build, components_of
     from vbdrake.viz import plots as vplots
 
-    module = importlib.import_module(KIND_MODULES[scenario.kind])
-    if hasattr(module, "run"):  # a kind may run several diagrams (a comparison)
-        result = module.run(scenario, out, meshcat=meshcat, realtime=realtime,
-                            progress=progress, plots=plots)
+    for component in components_of(scenario):  # one may run several diagrams (a comparison)
+        result = component.run(scenario, out, meshcat=meshcat, realtime=realtime,
+                               progress=progress, plots=plots)
         if result is not None:
             return result
     if meshcat is not None:
         meshcat.Delete()
         meshcat.DeleteRecording()
-    rd = module.build(scenario, meshcat)
+    rd = build(scenario, meshcat)
     state["started"] = True
     (out / "diagram.dot").write_text(rd.diagram.GetGraphvizString(max_depth=2))
     (out / "scenario.yaml").write_text(yaml_dump_typed(scenario))

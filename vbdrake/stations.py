@@ -54,12 +54,14 @@ RENDERER = "vtk"
 class CameraMount:
     """One camera of a station: its name (the ports ``<name>_rgb``, ``<name>_depth``,
     ``X_WC_<name>``), its ``CameraInfo``, and where it sits: ``X_HC`` (4x4) on the reduced
-    robot's head frame, or ``frame`` (a frame name of the humanoid's plant)."""
+    robot's head frame, mounted at ``head_mount`` (3, trunk frame, from the CoM), or ``frame``
+    (a frame name of the humanoid's plant)."""
 
     name: str
     camera_info: object  # pydrake.systems.sensors.CameraInfo
     X_HC: np.ndarray | None = None
     frame: str | None = None
+    head_mount: np.ndarray | None = None
 
 
 @dc.dataclass
@@ -113,8 +115,8 @@ def MakeReducedStation(params: WalkingParameters | None = None, *, time_step: fl
     ``cameras`` (CameraMount with ``X_HC``) ride a head frame at ``head_mount`` (3, in the
     trunk frame, above the CoM; :func:`vbdrake.head.head_pose`). With cameras, a
     SceneGraph holds the scene: ``add_scene(scene_graph)`` registers its geometry (floor,
-    boxes, posters); ``occluder(builder, scene_graph)`` may add a moving panel (returns the
-    system or None)."""
+    boxes, posters); ``occluder(scene_graph)`` may give a moving panel (a geometry source
+    with a ``geometry_pose`` output, or None)."""
     params = params if params is not None else WalkingParameters()
     from vbdrake.locomotion.systems import CartTablePlant
 
@@ -138,8 +140,9 @@ def MakeReducedStation(params: WalkingParameters | None = None, *, time_step: fl
         if add_scene is not None:
             add_scene(scene_graph)
         if occluder is not None:
-            occ = occluder(builder, scene_graph)
+            occ = occluder(scene_graph)
             if occ is not None:
+                builder.AddNamedSystem("occluder", occ)
                 builder.Connect(occ.get_output_port(), scene_graph.get_source_pose_port(occ.source_id))
                 systems["occluder"] = occ
         if cameras:

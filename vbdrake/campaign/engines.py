@@ -23,6 +23,12 @@ from vbdrake.campaign.plan import file_sha256, scenario_file, source_sha256
 _RUN_CONTEXT = None  # this worker's multiprocessing context (its forkserver), made once
 
 
+# What a run imports, loaded once by the forkserver (the components of every chapter).
+PRELOAD = ["vbdrake.scenarios", "vbdrake.viz.plots", "vbdrake.scenario.components",
+           "vbdrake.planning.task", "vbdrake.servo.task", "vbdrake.perception.task",
+           "vbdrake.control.experiment", "vbdrake.terrain.experiment"]
+
+
 def _run_context():
     """A forkserver that has imported pydrake and vbdrake once, so that every run gets a
     fresh process in milliseconds instead of the ~1.2 s of a new interpreter's imports."""
@@ -31,11 +37,8 @@ def _run_context():
         import multiprocessing
 
         if "forkserver" in multiprocessing.get_all_start_methods():
-            from vbdrake.scenarios import KIND_MODULES
-
             _RUN_CONTEXT = multiprocessing.get_context("forkserver")
-            _RUN_CONTEXT.set_forkserver_preload(
-                ["vbdrake.scenarios", "vbdrake.viz.plots", *KIND_MODULES.values()])
+            _RUN_CONTEXT.set_forkserver_preload(PRELOAD)
         else:
             _RUN_CONTEXT = multiprocessing.get_context("spawn")
     return _RUN_CONTEXT

@@ -123,21 +123,16 @@ def source_sha256() -> str:
     return h.hexdigest()
 
 
-def _non_scalar_field(key: str) -> str | None:
-    """The type of the scenario field ``key`` names if it is a list, dict or config block
-    (``reference_velocity``, ``walking``), else None."""
+def _non_scalar_field(data: dict, key: str) -> str | None:
+    """The type of the scenario field ``key`` (already resolved) names if it is a list, dict
+    or config block (``tasks[0].reference_velocity``, ``walking``), else None."""
     import typing
 
-    from vbdrake.scenarios import Scenario
+    from vbdrake.scenario.load import field_type
 
-    node = Scenario
     try:
-        for part in key.split("."):
-            base, *indices = part.replace("]", "").split("[")
-            node = typing.get_type_hints(node)[base]
-            for _ in indices:
-                node = typing.get_args(node)[0]
-    except (KeyError, IndexError, TypeError, NameError):
+        node = field_type(data, key)
+    except (KeyError, IndexError, TypeError, NameError, ValueError):
         return None  # left to the runs, which report what load_scenario says
     if dc.is_dataclass(node) or typing.get_origin(node) in (list, dict):
         return getattr(node, "__name__", None) or str(node)
@@ -158,15 +153,19 @@ def plan_campaign(scenario: str, seeds: int = 1, grids: Sequence[str] = (),
         name = scenario
     else:  # a path: absolute, so that a worker in another folder finds it
         name = str(Path(scenario).resolve())
+    from vbdrake.scenario.load import check_path, resolve_key
+
+    data = scenarios.scenario_data(scenario)
     axes = []
     for text in grids:
         key, values = parse_grid(text)
-        scenarios._check_path(scenarios.Scenario, key)
+        resolved = resolve_key(data, key)  # the flat schema's keys: where their field is now
+        check_path(data, resolved)
         if key == "seed":
             raise ValueError("the seeds come from --seeds N, not from a grid over seed")
         if key in [k for k, _ in axes]:
             raise ValueError(f"--grid {key} given twice")
-        kind = _non_scalar_field(key)
+        kind = _non_scalar_field(data, resolved)
         if kind and not all(isinstance(v, (list, dict)) for v in values):
             example = f"{key}[0]" if kind in ("list", "dict") else f"{key}.FIELD"
             raise ValueError(f"--grid {key}: not a scalar field ({kind}); sweep an element "

@@ -1,11 +1,7 @@
-"""The ``humanoid`` scenario kind: the pattern generator walking a MultibodyPlant humanoid
-through the whole-body inverse-dynamics controller (thesis ch. 6.1).
-
-Diagram: MultibodyPlant (discrete, 1 ms) + SceneGraph, CenterOfMassEstimator -> the
-WalkingPatternGenerator (closed loop on the measured CoM) -> WholeBodyController -> plant;
-FootForceEstimator (contact results: normal forces, centre of pressure); a push on the pelvis;
-Meshcat (robot, contact forces, the walking overlay) when given.
-"""
+"""The humanoid's systems and its run (thesis ch. 6.1): the pelvis push and the measured sole
+poses of the humanoid station (:func:`vbdrake.stations.MakeHumanoidStation`), Meshcat, and what
+a run measures: the trajectory's columns, the footsteps read from the plant, the measured CoP
+against the measured support, the metrics."""
 
 from __future__ import annotations
 
@@ -16,11 +12,9 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from vbdrake.control import humanoid_model as hm
-from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.scenarios import BuiltDiagram, push_schedule, standard_loggers, zoh_source
 
 
 class PelvisPush(LeafSystem):
@@ -89,33 +83,6 @@ class SolePoses(LeafSystem):
         out.SetFromVector(vals)
 
 
-def add_humanoid_loop(builder, station_system, scenario, gen, schedule=None, **more_logs):
-    """The closed loop around a humanoid station (:func:`~vbdrake.stations.MakeHumanoidStation`,
-    added to ``builder`` as ``station_system``): its estimated CoM feeding the pattern generator
-    ``gen`` (already in ``builder``), the generator's references driving its whole-body
-    controller, the pushes on its pelvis and the reference velocity (``schedule`` [(t, v)], by
-    default the scenario's commands); the standard loggers plus ``more_logs``. Returns
-    (sources by name, loggers)."""
-    sched = scenario.command_schedule() if schedule is None else schedule
-    ref = builder.AddNamedSystem("reference_velocity", zoh_source([t for t, _ in sched],
-                                                                  [v for _, v in sched]))
-    pt, pf = push_schedule(scenario)
-    push = builder.AddNamedSystem("push", zoh_source(pt, pf))
-    builder.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
-    builder.Connect(station_system.GetOutputPort("com_state"), gen.get_com_state_input_port())
-    for name in ("com_reference", "trunk_yaw", "support_phase", "swing_foot_reference",
-                 "foot_tilts"):
-        builder.Connect(gen.GetOutputPort(name), station_system.GetInputPort(name))
-    builder.Connect(push.get_output_port(), station_system.GetInputPort("applied_force"))
-    out = station_system.GetOutputPort
-    loggers = standard_loggers(
-        builder, scenario.control_period, out("com_state"), out("zmp"), gen,
-        ref.get_output_port(), push.get_output_port(), soles=out("sole_poses"),
-        fn=out("foot_normal_forces"), u=out("actuation"), other=out("other_contact"),
-        **more_logs)
-    return {"reference_velocity": ref, "push": push}, loggers
-
-
 def add_humanoid_meshcat(builder, station_system, meshcat, contacts: bool = True) -> None:
     """The robot and the scene (illustration geometry) of a humanoid station and, with
     ``contacts``, the contact forces, in Meshcat."""
@@ -129,17 +96,6 @@ def add_humanoid_meshcat(builder, station_system, meshcat, contacts: bool = True
         ContactVisualizer.AddToBuilder(builder, station_system.GetOutputPort("contact_results"),
                                        query, meshcat,
                                        ContactVisualizerParams(newtons_per_meter=600.0))
-
-
-def humanoid_station(scenario, *, cameras=(), add_scene=None, posture=None):
-    """The scenario's humanoid station (:func:`~vbdrake.stations.MakeHumanoidStation`)."""
-    from vbdrake.stations import MakeHumanoidStation
-
-    return MakeHumanoidStation(
-        scenario.walking, plant_time_step=scenario.humanoid.plant_time_step,
-        controller_period=scenario.humanoid.controller_period,
-        initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw, posture=posture,
-        cameras=cameras, add_scene=add_scene)
 
 
 def humanoid_columns(loggers, context) -> dict:
@@ -157,39 +113,6 @@ def humanoid_columns(loggers, context) -> dict:
     cols["com_z"] = loggers["com"].FindLog(context).data()[2]
     cols["com_ref_z"] = loggers["com_ref"].FindLog(context).data()[2]
     return cols
-
-
-def build(scenario, meshcat=None) -> BuiltDiagram:
-    params = scenario.walking
-    builder = DiagramBuilder()
-    station = humanoid_station(scenario)
-    station_system = builder.AddNamedSystem("station", station.diagram)
-    plant = station.plant
-    gen = builder.AddNamedSystem("pattern_generator", WalkingPatternGenerator(
-        params, initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw))
-    _, loggers = add_humanoid_loop(builder, station_system, scenario, gen)
-    if meshcat is not None:
-        add_humanoid_meshcat(builder, station_system, meshcat)
-    diagram = builder.Build()
-    diagram.set_name(f"vbdrake_{scenario.name or 'humanoid'}")
-
-    built = BuiltDiagram(diagram, gen, station_system, loggers,
-                         systems={"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0,
-                                  "com0": station.com0, "station": station})
-
-    def initialize(root_context):
-        hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
-                             *scenario.initial_com, scenario.initial_yaw)
-
-    built.initialize = initialize
-    built.extra_columns = lambda context: humanoid_columns(loggers, context)
-
-    def extra_metrics(table, context):
-        return humanoid_metrics(scenario, table, context, built)
-
-    built.extra_metrics = extra_metrics
-    built.after_run = lambda out, table, context: write_measured_footsteps(out, table)
-    return built
 
 
 def measured_footsteps(table, threshold: float = 30.0):

@@ -39,12 +39,10 @@ class StairsConfig:
 
 @dc.dataclass
 class ReconstructionConfig:
-    """The stereo head, the scene and the TSDF of the ground reconstruction (ch. 6)."""
+    """The stereo head and the TSDF of the ground reconstruction (ch. 6); the scene it sees is
+    the scenario's (:class:`vbdrake.scenario.schema.Scene`)."""
 
-    scene: str = "floor-objects"  # floor-objects | stairs
     travel: float = 2.0  # m the camera moves forward while reconstructing
-    objects: list[SceneObject] = dc.field(default_factory=list)
-    stairs: StairsConfig = dc.field(default_factory=StairsConfig)
 
     # The stereo head: two RgbdSensors rectified by construction (same orientation, the right
     # one B along the image x axis), on a head frame that follows the CoM.
@@ -97,37 +95,28 @@ class ReconstructionConfig:
     record_frames: bool = False  # keep the stereo pairs (for the benchmark)
 
     def validate(self) -> None:
-        if self.scene not in SCENES:
-            raise ValueError(f"reconstruction.scene must be one of {SCENES}, got {self.scene!r}")
         if self.matcher not in MATCHERS:
-            raise ValueError(f"reconstruction.matcher must be one of {MATCHERS}, got {self.matcher!r}")
+            raise ValueError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
         for name in ("travel", "fov_y_deg", "baseline", "camera_height", "camera_period",
                      "voxel_size", "truncation", "max_weight", "max_depth", "roi_distance",
                      "heightmap_cell", "completeness_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"reconstruction.{name} must be a positive number, got {v!r}")
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
         if self.width < 16 or self.height < 16:
-            raise ValueError(f"reconstruction.width/height too small: {self.width}x{self.height}")
+            raise ValueError(f"width/height too small: {self.width}x{self.height}")
         if self.num_disparities <= 0 or self.num_disparities % 16:
-            raise ValueError(f"reconstruction.num_disparities must be a positive multiple of 16, "
+            raise ValueError(f"num_disparities must be a positive multiple of 16, "
                              f"got {self.num_disparities}")
         for name in ("block_size", "noisy_block_size"):
             v = getattr(self, name)
             if v < 3 or v % 2 == 0:
-                raise ValueError(f"reconstruction.{name} must be odd and >= 3, got {v}")
+                raise ValueError(f"{name} must be odd and >= 3, got {v}")
         if self.truncation < 2 * self.voxel_size:
-            raise ValueError(f"reconstruction.truncation {self.truncation} must be at least two "
+            raise ValueError(f"truncation {self.truncation} must be at least two "
                              f"voxels ({2 * self.voxel_size})")
         if self.track_level not in (0, 1, 2):
-            raise ValueError(f"reconstruction.track_level must be 0, 1 or 2, got {self.track_level}")
+            raise ValueError(f"track_level must be 0, 1 or 2, got {self.track_level}")
         if len(self.icp_iterations) != 3 or min(self.icp_iterations) < 0:
-            raise ValueError(f"reconstruction.icp_iterations must be 3 counts (coarse to fine), "
+            raise ValueError(f"icp_iterations must be 3 counts (coarse to fine), "
                              f"got {self.icp_iterations}")
-        if self.stairs.count < 1 or self.stairs.rise <= 0 or self.stairs.run <= 0:
-            raise ValueError(f"reconstruction.stairs needs count >= 1 and positive rise/run, "
-                             f"got {self.stairs}")
-        for i, o in enumerate(self.objects):
-            if len(o.position) != 2 or len(o.size) != 3 or min(o.size) <= 0:
-                raise ValueError(f"reconstruction.objects[{i}] needs position (x, y) and a "
-                                 f"positive size (3), got {o}")

@@ -1,10 +1,7 @@
-"""The ``reconstruct`` scenario kind: the stereo head on the walking cart-table robot
-reconstructs the ground ahead while the robot walks (thesis ch. 6.2, Figs. 6.2-6.4).
-
-Diagram: the reduced walking diagram (:func:`vbdrake.scenarios.build_reduced_diagram`) plus a
-SceneGraph with the textured scene (:mod:`vbdrake.perception.scenes`), :func:`~vbdrake.perception.systems.stereo_head`
-(the head follows the CoM), two RgbdSensors, :class:`StereoDepth`, :class:`TsdfEstimator`
-and a :class:`FrameRecorder` (ground truth for the metrics).
+"""The reconstruction's evaluation (thesis ch. 6.2, Figs. 6.2-6.4): the stereo head on the
+walking robot reconstructs the ground ahead while the robot walks
+(``perception: [!StereoTsdf {evaluate: true}]``, :mod:`vbdrake.perception.task`), and the
+run measures it against the scene's true geometry.
 
 Files (beside the walking ones): ``metrics.json`` with the reconstruction metrics,
 ``heightmap.npz`` (``x`` (nx,), ``y`` (ny,), ``z`` (ny, nx) world, NaN unknown),
@@ -26,7 +23,6 @@ per frame (``preprocess_ms`` and ``pipeline_ms`` too).
 from __future__ import annotations
 
 import csv
-import json
 import math
 from pathlib import Path
 
@@ -35,7 +31,6 @@ import numpy as np
 from vbdrake.perception import scenes
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
-from vbdrake.scenarios import BuiltDiagram, build_reduced_diagram
 
 
 def intrinsics_of(cfg: ReconstructionConfig) -> st.Intrinsics:
@@ -65,81 +60,13 @@ def volume_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
     fwd1 = cfg.camera_forward + cfg.travel + reach
     corners = np.array([[x0 + c * f - s * w, y0 + s * f + c * w] for f in (fwd0, fwd1)
                         for w in (-half_w, half_w)])
-    top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(cfg)] + [0.0])
+    top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(scenario.scene)] + [0.0])
     m = cfg.volume_margin
     lo = np.array([corners[:, 0].min() - m, corners[:, 1].min() - m, -m])
     hi = np.array([corners[:, 0].max() + m, corners[:, 1].max() + m, top + m])
     lo[1] = max(lo[1], -1.6)
     hi[1] = min(hi[1], 1.6)
     return lo, hi
-
-
-def build(scenario, meshcat=None) -> BuiltDiagram:
-    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, SceneGraph
-
-    from vbdrake.perception.systems import (
-        FrameRecorder,
-        StereoDepth,
-        TsdfEstimator,
-        add_stereo_cameras,
-        stereo_head,
-    )
-
-    cfg = scenario.reconstruction
-    cfg.validate()
-    intr = intrinsics_of(cfg)
-    dt = scenario.control_period
-    period = cfg.camera_period
-    # Inside one control step, so that the images, the ground truth and the fusion all see
-    # the same robot state (the plant steps at multiples of dt); the first frame at t ~ 0,
-    # where the camera is at its initial pose, the estimator's starting point.
-    offset = 0.4 * dt
-    lag = 0.2 * dt
-
-    def customize(builder, built):
-        sg = builder.AddNamedSystem("scene_graph", SceneGraph())
-        sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-        scenes.add_scene(sg, cfg)
-        head = builder.AddNamedSystem("stereo_head", stereo_head(sg, cfg, scenario.walking.com_height))
-        builder.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
-        builder.Connect(built.plant.GetOutputPort("com_state"), head.GetInputPort("com_state"))
-        builder.Connect(built.generator.GetOutputPort("trunk_yaw"), head.GetInputPort("trunk_yaw"))
-        left, right = add_stereo_cameras(builder, sg, head, cfg)
-        stereo = builder.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
-                                                                    seed=scenario.seed))
-        builder.Connect(left.color_image_output_port(), stereo.GetInputPort("left_image"))
-        builder.Connect(right.color_image_output_port(), stereo.GetInputPort("right_image"))
-        est = builder.AddNamedSystem("tsdf_estimator", TsdfEstimator(
-            cfg, intr, volume_bounds(scenario), initial_camera_pose(scenario), period, offset + lag))
-        builder.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
-        rec = builder.AddNamedSystem("frame_recorder", FrameRecorder(
-            cfg, intr, period, offset + lag, keep_images=cfg.record_frames))
-        builder.Connect(head.GetOutputPort("X_WC_left"), rec.GetInputPort("X_WC_true"))
-        builder.Connect(left.depth_image_32F_output_port(), rec.GetInputPort("depth_true"))
-        builder.Connect(stereo.GetOutputPort("frame"), rec.GetInputPort("stereo_frame"))
-        if meshcat is not None:
-            from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-
-            MeshcatVisualizer.AddToBuilder(builder, sg, meshcat, MeshcatVisualizerParams(
-                role=Role.kIllustration, prefix="scene"))
-        built.systems.update({"scene_graph": sg, "head": head, "stereo": stereo,
-                              "estimator": est, "recorder": rec, "left_camera": left,
-                              "right_camera": right})
-
-    built = build_reduced_diagram(scenario, meshcat, customize=customize)
-    state = {}
-
-    def extra_metrics(table, context):
-        state["evaluation"] = ev = evaluate(scenario, built)
-        return ev["metrics"]
-
-    def after_run(out, table, context):
-        ev = state.get("evaluation") or evaluate(scenario, built)
-        write_outputs(Path(out), scenario, built, ev, meshcat)
-
-    built.extra_metrics = extra_metrics
-    built.after_run = after_run
-    return built
 
 
 # ----------------------------------------------------------------------------------------
@@ -181,13 +108,13 @@ def evaluate(scenario, built) -> dict:
 
     cfg = scenario.reconstruction
     intr = intrinsics_of(cfg)
-    est = built.systems["estimator"]
+    est = built.systems["tsdf_estimator"]
     rec = built.systems["recorder"]
     stereo = built.systems["stereo"]
     hist = est.history
     frames = rec.frames
     vol = est.pipeline.volume
-    boxes = scenes.scene_boxes(cfg)
+    boxes = scenes.scene_boxes(scenario.scene)
     V, T = volume_mesh(vol, cfg.min_fused_weight)
     metrics = {"frames": len(hist), "frames_rejected": int(sum(not h["accepted"] for h in hist)),
                "rejections": sorted({h["reason"] for h in hist if not h["accepted"]}),
@@ -235,17 +162,17 @@ def evaluate(scenario, built) -> dict:
     metrics["pipeline_ms"] = float(metrics["stereo_ms"] + np.median(per_frame)) if per_frame else math.nan
     # Stairs: each tread's height in the height map.
     hm = est.pipeline.volume.heightmap(cfg.heightmap_cell, cfg.min_fused_weight)
-    if cfg.scene == "stairs":
-        metrics["step_heights"] = step_heights(hm, cfg)
+    if scenario.scene.terrain == "stairs":
+        metrics["step_heights"] = step_heights(hm, scenario.scene.stairs)
     return {"metrics": metrics, "mesh": (V, T), "heightmap": hm, "pairs": pairs,
             "roi_vertices": roi_V}
 
 
-def step_heights(hm, cfg: ReconstructionConfig) -> list[dict]:
-    """Per step: the true tread height and the median of the height map over the tread
-    (its central 60 % in x, |y| < 0.3 m), with the number of known cells."""
+def step_heights(hm, s) -> list[dict]:
+    """Per step of the stairs ``s`` (:class:`~vbdrake.perception.config.StairsConfig`): the true
+    tread height and the median of the height map over the tread (its central 60 % in x,
+    |y| < 0.3 m), with the number of known cells."""
     x, y, z = hm
-    s = cfg.stairs
     out = []
     for i in range(s.count):
         xa = s.start + (i + 0.2) * s.run
@@ -275,7 +202,7 @@ def write_outputs(out: Path, scenario, built, ev: dict, meshcat=None) -> None:
     with open(out / "camera_trajectory.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t", "accepted", "x_est", "y_est", "z_est", "x_true", "y_true", "z_true"])
-        hist = built.systems["estimator"].history
+        hist = built.systems["tsdf_estimator"].history
         true_by_t = {round(f["t"], 6): f["X_WC"] for f in built.systems["recorder"].frames}
         for h in hist:
             Xt = true_by_t.get(round(h["t"], 6))
@@ -313,7 +240,7 @@ def plot_reconstruction(path, scenario, built, ev) -> None:
     import matplotlib.pyplot as plt
 
     rec = built.systems["recorder"]
-    est = built.systems["estimator"]
+    est = built.systems["tsdf_estimator"]
     stereo_frame = None
     ctx_frames = rec.frames
     fig, ax = plt.subplots(2, 2, figsize=(11, 8.2))
@@ -370,7 +297,7 @@ def plot_heightmap(path, hm, scenario) -> None:
     cfg = scenario.reconstruction
     xs = np.linspace(x[0], x[-1], 800)
     zt = np.zeros_like(xs)
-    for b in scenes.scene_boxes(cfg):
+    for b in scenes.scene_boxes(scenario.scene):
         sd = np.abs(np.column_stack([xs - b.center[0], np.full_like(xs, -b.center[1])]) @ b.R_WB()[:2, :2])
         inside = (sd[:, 0] <= b.size[0] / 2) & (sd[:, 1] <= b.size[1] / 2)
         zt = np.where(inside, np.maximum(zt, b.center[2] + b.size[2] / 2), zt)

@@ -130,17 +130,20 @@ def object_box(o: SceneObject, name: str) -> SceneBox:
                     math.radians(o.yaw_deg), o.texture, name)
 
 
-def scene_boxes(cfg: ReconstructionConfig) -> list[SceneBox]:
-    """The scene's boxes (not the floor): the stairs' steps, then the objects."""
+def scene_boxes(scene) -> list[SceneBox]:
+    """The boxes of a scenario's scene (:class:`vbdrake.scenario.schema.Scene`; not the
+    floor): the stairs' steps (``terrain: stairs``), then the objects; none on flat ground."""
     boxes = []
-    if cfg.scene == "stairs":
-        s = cfg.stairs
+    if scene.terrain == "flat":
+        return boxes
+    if scene.terrain == "stairs":
+        s = scene.stairs
         for i in range(s.count):
             top = (i + 1) * s.rise
             run = s.top_run if (i == s.count - 1 and s.top_run > 0) else s.run
             boxes.append(SceneBox((s.start + i * s.run + 0.5 * run, 0.0, top / 2),
                                   (run, s.width, top), 0.0, "tread", f"step_{i}"))
-    boxes += [object_box(o, f"object_{i}") for i, o in enumerate(cfg.objects)]
+    boxes += [object_box(o, f"object_{i}") for i, o in enumerate(scene.objects)]
     return boxes
 
 
@@ -150,8 +153,8 @@ def floor_extent() -> tuple[float, float, float, float]:
     return cx - lx / 2, cx + lx / 2, cy - ly / 2, cy + ly / 2
 
 
-def add_scene(scene_graph, cfg: ReconstructionConfig):
-    """Register the floor tiles and boxes as anchored geometry with perception (textured)
+def add_scene(scene_graph, scene):
+    """Register the floor tiles and the ``scene``'s boxes as anchored geometry with perception (textured)
     and illustration (grey) properties; returns the source id."""
     from pydrake.geometry import (
         Box,
@@ -184,7 +187,7 @@ def add_scene(scene_graph, cfg: ReconstructionConfig):
     il.AddProperty("phong", "diffuse", Rgba(0.75, 0.72, 0.65, 1.0))
     floor.set_illustration_properties(il)
     scene_graph.RegisterAnchoredGeometry(source, floor)
-    for k, b in enumerate(scene_boxes(cfg)):
+    for k, b in enumerate(scene_boxes(scene)):
         X = RigidTransform(RotationMatrix(b.R_WB()), list(b.center))
         g = GeometryInstance(X, Box(*b.size), b.name)
         perception, illustration = props(b.texture, 0.35 + 0.1 * (k % 4))

@@ -88,8 +88,8 @@ class PlannerConfig:
     grid_resolution: int = 200
     grid_center: list[float] = dc.field(default_factory=list)
 
-    # Global planner (Hayet et al. 2012), used when obstacles are given.
-    obstacles: list[Obstacle] = dc.field(default_factory=list)
+    # Global planner (Hayet et al. 2012), used when the scene has obstacles
+    # (scene.obstacles, vbdrake.scenario.schema.Scene).
     obstacle_margin: float = 0.35  # m the robot keeps from an obstacle (planning inflation)
     shadow_margin: float = 0.1  # m the line of sight keeps from an obstacle
     roadmap_spacing: float = 0.2  # m between roadmap nodes
@@ -138,11 +138,6 @@ class PlannerConfig:
         if self.max_subdivision_depth < 0:
             raise ValueError(f"planner.max_subdivision_depth must be >= 0, got "
                              f"{self.max_subdivision_depth}")
-        for i, ob in enumerate(self.obstacles):
-            if (len(ob.center) != 2 or not all(math.isfinite(x) for x in ob.center)
-                    or not (math.isfinite(ob.radius) and ob.radius > 0)):
-                raise ValueError(f"planner.obstacles[{i}] needs a finite center (x, y) and a "
-                                 f"positive radius, got {ob!r}")
 
     @property
     def phi_plan(self) -> float:

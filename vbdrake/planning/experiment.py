@@ -1,12 +1,12 @@
-"""The ``planner`` scenario kind (thesis §5.4): the pattern generator driven by the vector field.
+"""The planner's run (thesis §5.4): the pattern generator driven by the vector field.
 
-:func:`build` is what :mod:`vbdrake.scenarios` calls for ``kind: planner``: the reduced
-diagram (generator and cart-table plant in a loop) with the :class:`VectorFieldPiece`,
-plus a :class:`PlannerVectorField` fed by the plant's ``com_state`` and the generator's
-``trunk_yaw``, whose ``command`` replaces the scenario's reference-velocity source (it starts
-and stops the gait and gives the yaw QP its rate reference; the ``ref_*`` columns of
-``trajectory.csv`` log it). Without obstacles the single sub-goal is the goal; with
-obstacles the global planner (:mod:`vbdrake.planning.roadmap`) gives the sub-goals.
+:func:`make_plan` makes what the run follows; the diagram is the scenario's build with the
+planner task (:mod:`vbdrake.planning.task`: a :class:`PlannerVectorField` fed by the robot's
+``com_state`` and the generator's ``trunk_yaw``, whose ``command`` drives the generator's
+reference velocity: it starts and stops the gait and gives the yaw QP its rate reference; the
+``ref_*`` columns of ``trajectory.csv`` log it). Without obstacles (``scene.obstacles``) the
+single sub-goal is the goal; with obstacles the global planner
+(:mod:`vbdrake.planning.roadmap`) gives the sub-goals.
 
 Extra ``trajectory.csv`` columns: ``bearing`` (the landmark's bearing in the camera frame,
 wrap(atan2(O - c) - yaw), the camera looking along the trunk yaw from above the CoM),
@@ -44,7 +44,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.primitives import LogVectorOutput
 
 from vbdrake.planning.field import (
     HOLONOMIC_COLOR,
@@ -61,8 +60,6 @@ from vbdrake.planning.roadmap import (
     trace_optimal_path,
 )
 from vbdrake.planning.synthesis import shortest_path, wrap_angle
-from vbdrake.locomotion.systems import WalkingPatternGenerator
-from vbdrake.planning.systems import PlannerVectorField, VectorFieldPiece
 
 REACH_TOLERANCE = 0.1  # m, final CoM to goal for reached_goal
 ROTATION_TURN = 0.2  # rad per step
@@ -104,8 +101,8 @@ def make_plan(scenario) -> PlannerPlan:
     direct = shortest_path(start, goal, landmark, phi).length
     direct_camera = shortest_path(start, goal, landmark, cfg.phi_max).length
     gp = None
-    if cfg.obstacles:
-        gp = plan_subgoals(start, goal, landmark, phi, disks(cfg.obstacles),
+    if scenario.scene.obstacles:
+        gp = plan_subgoals(start, goal, landmark, phi, disks(scenario.scene.obstacles),
                            lo=center - ext, hi=center + ext,
                            obstacle_margin=cfg.obstacle_margin,
                            shadow_margin=cfg.shadow_margin, spacing=cfg.roadmap_spacing,
@@ -165,56 +162,7 @@ def count_in_place_rotations(placed, turn: float = ROTATION_TURN,
     return int(np.sum((dturn > turn) & (dmove < translation)))
 
 
-def build(scenario, meshcat=None):
-    """The ``planner`` kind's diagram (see the module doc)."""
-    from vbdrake.scenarios import build_reduced_diagram
-
-    cfg = scenario.planner
-    plan = make_plan(scenario)
-    start = plan.start
-    los = math.atan2(plan.landmark[1] - start[1], plan.landmark[0] - start[0])
-    b0 = float(wrap_angle(los - scenario.initial_yaw))
-    if abs(b0) > cfg.phi_max:
-        raise ValueError(f"initial_yaw {scenario.initial_yaw} leaves the landmark out of view: "
-                         f"bearing {b0:.3f} rad, |bearing| must be <= phi_max {cfg.phi_max}")
-    params = scenario.walking
-    gen = WalkingPatternGenerator(params, pieces=[VectorFieldPiece(cfg)],
-                                  initial_com_xy=scenario.initial_com,
-                                  initial_yaw=scenario.initial_yaw)
-    T = params.sampling_period
-    vf = PlannerVectorField(plan.fields, plan.subgoals, cfg, seed=scenario.seed, period=T,
-                            offset=T - scenario.control_period,
-                            average_samples=round(2 * params.step_period / T))
-    logs = {}
-
-    def customize(builder, built):
-        builder.AddNamedSystem("planner_vector_field", vf)
-        builder.Connect(built.plant.GetOutputPort("com_state"), vf.GetInputPort("com_state"))
-        builder.Connect(gen.GetOutputPort("trunk_yaw"), vf.GetInputPort("trunk_yaw"))
-        builder.Connect(vf.GetOutputPort("vector_field"), gen.GetInputPort("vector_field"))
-        builder.Disconnect(built.systems["reference_velocity"].get_output_port(),
-                           gen.get_reference_velocity_input_port())
-        builder.Connect(vf.GetOutputPort("command"), gen.get_reference_velocity_input_port())
-        built.reference_connected = False
-        dt = scenario.control_period
-        for name in ("vector_field", "localization", "status", "command"):
-            logs[name] = LogVectorOutput(vf.GetOutputPort(name), builder, dt)
-            logs[name].set_name(f"log_planner_{name}")
-        # the ref_* columns: the reference the generator really receives, the planner's
-        # command (the scenario's source is disconnected)
-        built.loggers["ref"] = logs["command"]
-        built.extra_columns = lambda context: _extra_columns(built, logs, plan, context)
-        built.extra_metrics = lambda table, context: _extra_metrics(
-            scenario, plan, gen, table, context)
-        built.after_run = lambda out, table, context: _plots(scenario, plan, gen, out, table,
-                                                             context)
-        built.systems["planner_vector_field"] = vf
-        built.systems["plan"] = plan
-
-    return build_reduced_diagram(scenario, meshcat, generator=gen, customize=customize)
-
-
-def _extra_columns(built, logs, plan: PlannerPlan, context) -> dict:
+def planner_columns(built, logs, plan: PlannerPlan, context) -> dict:
     com = built.loggers["com"].FindLog(context).data()
     yaw = built.loggers["yaw"].FindLog(context).data()
     n = min(com.shape[1], yaw.shape[1], *(lg.FindLog(context).data().shape[1]
@@ -252,7 +200,7 @@ def obstacle_clearance(points, obstacles) -> float:
                      for o in obstacles))
 
 
-def _extra_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
+def planner_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
     cfg = scenario.planner
     st = gen.generator_state(gen.GetMyContextFromRoot(context))
     xy = np.column_stack([table["com_x"], table["com_y"]])
@@ -262,7 +210,7 @@ def _extra_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
     arrived = np.asarray(table["arrived"]) > 0.5
     _, mids, _ = stance_sequence(st.placed)
     feet = np.array([[f.x, f.y] for f in st.placed])
-    clearance = obstacle_clearance(np.vstack([xy, feet]), cfg.obstacles)
+    clearance = obstacle_clearance(np.vstack([xy, feet]), scenario.scene.obstacles)
     return {
         "phi_max_rad": cfg.phi_max,
         "reach_tolerance_m": REACH_TOLERANCE,
@@ -283,7 +231,7 @@ def _extra_metrics(scenario, plan: PlannerPlan, gen, table, context) -> dict:
         "time_lateral_s": float(np.sum(np.abs(np.asarray(table["field_mode"])) == 1) * dt),
         "time_backward_s": float(np.sum(np.asarray(table["field_mode"]) == -3) * dt),
         "subgoals": plan.subgoals.tolist(),
-        "min_obstacle_clearance_m": clearance if cfg.obstacles else None,
+        "min_obstacle_clearance_m": clearance if scenario.scene.obstacles else None,
         "noise_position_std_m": cfg.noise_position_std,
         "noise_yaw_std_deg": cfg.noise_yaw_std_deg,
         "holonomic": cfg.holonomic,
@@ -305,7 +253,7 @@ def _draw_run(ax, scenario, plan: PlannerPlan, gen, table, context, zoom=None):
 
     cfg = scenario.planner
     draw_field(ax, plan.fields[-1], alpha=0.45, legend=zoom is None, arrows=30 if zoom else 24)
-    if cfg.obstacles:
+    if scenario.scene.obstacles:
         spec = plan.global_plan.spec if plan.global_plan else None
         if spec is not None:  # shadows as a translucent grey overlay
             g = plan.fields[-1]
@@ -318,7 +266,7 @@ def _draw_run(ax, scenario, plan: PlannerPlan, gen, table, context, zoom=None):
             img[sh] = (0.2, 0.2, 0.2, 0.35)
             ax.imshow(img, origin="lower", extent=(g.x[0], g.x[-1], g.y[0], g.y[-1]),
                       interpolation="nearest", zorder=1.5)
-        for o in cfg.obstacles:
+        for o in scenario.scene.obstacles:
             ax.add_patch(Circle(o.center, o.radius, fc="0.3", ec="k", zorder=4))
             ax.add_patch(Circle(o.center, o.radius + cfg.obstacle_margin, fc="none",
                                 ec="0.3", ls=":", zorder=4))
@@ -377,7 +325,7 @@ def _mode_handles(mode):
     return [Patch(color=MODE_COLORS[m], label=MODE_NAMES[m]) for m in sorted(set(mode.tolist()))]
 
 
-def _plots(scenario, plan: PlannerPlan, gen, out, table, context) -> None:
+def planner_plots(scenario, plan: PlannerPlan, gen, out, table, context) -> None:
     from matplotlib.figure import Figure
 
     from vbdrake.viz.plots import robot_frame_velocity

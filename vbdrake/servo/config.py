@@ -7,11 +7,7 @@ import math
 @dc.dataclass
 class ServoConfig:
     scheme: str = "coupled"  # coupled (features in the MPC) | decoupled (Dune et al.) | compare
-    robot: str = "reduced"  # reduced (cart-table + camera body) | humanoid (MultibodyPlant, WBC)
     goal: list[float] = dc.field(default_factory=lambda: [2.0, 1.0, 0.0])  # x, y, yaw: s* seen from here
-    poster_center: list[float] = dc.field(default_factory=lambda: [4.0, 0.5, 0.3])
-    poster_yaw: float = math.pi  # the poster faces -x
-    poster_size: float = 0.30
     visual_weight: float = 0.1  # beta of the visual term (eq. 4.17)
     # A velocity term towards zero while servoing. Eq. 4.17 has none, and straight ahead
     # (vs-compare) none is needed; towards a goal to the side (vs-coupled) the visual term alone
@@ -22,7 +18,7 @@ class ServoConfig:
     # short (vs-compare: 23 steps instead of 14, so it sets 0; vs-rotation sets 0.02).
     damping_weight: float = 0.04
     standing_damping: float = 0.1  # velocity term with the visual one in the final double support
-    # The stop once converged (VisualServoGenerator): the last two footsteps placed by the
+    # The stop once converged (VisualServoPiece): the last two footsteps placed by the
     # error of the final stance, a terminal cost stop_gain times the horizon's weight; then,
     # standing, the ZMP held standing_margin (m) further inside the support polygon than the
     # walking margins while the visual term leans the CoM within the stance; the servo walks
@@ -39,7 +35,7 @@ class ServoConfig:
     # clipped to the mean vy_mean_max.
     vx_max: float = 0.3  # m/s, forward mean (trunk frame)
     # m/s, lateral, instantaneous (coupled); .inf: no such bound. Soft: a tick infeasible with
-    # it (and the ZMP) is solved once more without it (ComVelocityLimit, TightenedHerdtMpc).
+    # it (and the ZMP) is solved once more without it (ComVelocityLimit, HerdtMpc's relax_soft).
     vy_max: float = 0.35
     vy_mean_max: float = 0.15  # m/s, lateral mean (the decoupled reference)
     wz_max: float = 0.3  # rad/s, the decoupled reference's yaw rate
@@ -51,7 +47,6 @@ class ServoConfig:
     zmp_tightening: float = 0.0
     image_constraints: bool = True  # eq. 4.21: predicted features stay in the image
     converged_error: float = 0.02  # feature-error norm (normalized coordinates) to stop
-    camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)
     # lambda of the decoupled IBVS law (eq. 4.5): the fastest to converge (error below the
     # threshold to the end) of 0.5, 0.75, 1.0, 1.5 on vs-compare (21 steps; 0.5 and 0.75 had not
     # converged after 30 s, 1.5 took 29 steps)
@@ -63,4 +58,3 @@ class ServoConfig:
     decoupled_footstep_velocity_weight: float = 0.0
     decoupled_velocity_weight: float | None = None
     decoupled_interaction: str = "desired"  # L_e^ of eq. 4.5: desired | current | mean
-    occlusions: list[list[float]] = dc.field(default_factory=list)  # [[t0, t1], ...] target hidden

@@ -1,6 +1,8 @@
-"""The ``servo`` scenario kind (thesis ch. 4): the reduced robot walking to the pose from which
-the desired features were seen, from the features that its head camera detects in rendered
-images (RenderEngineVtk -> RgbdSensor -> FeatureEstimator -> the pattern generator)."""
+"""The visual servo's run (thesis ch. 4): the desired features s* (detected in the image
+rendered at the goal pose, on the reduced robot or the humanoid), the decoupled scheme's walking
+parameters, what a run measures (convergence, final pose, the detector's corner error against
+the true projection) and ``features.csv``; vs-compare's two runs side by side. The diagram is
+the scenario's build (:mod:`vbdrake.servo.task`)."""
 
 from __future__ import annotations
 
@@ -21,26 +23,17 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters
-from vbdrake.scenarios import BuiltDiagram, build_reduced_diagram
 from vbdrake.servo.features import (
-    PosterConfig,
     add_poster,
     detect_corners,
     features_from_corners,
 )
 from vbdrake.servo.model import camera_pose, project, rot_z, rotate_features
-from vbdrake.servo.systems import FeatureStabilizer, VisualServoPiece, head_camera
 
 RENDERER = "vtk"
-
-
-def poster_of(cfg) -> PosterConfig:
-    return PosterConfig(center=list(cfg.poster_center), yaw=cfg.poster_yaw, size=cfg.poster_size)
 
 
 def _core(cam: CameraParameters):
@@ -55,7 +48,7 @@ def desired_features(scenario, cam: CameraParameters, with_depths: bool = False)
     b = DiagramBuilder()
     sg = b.AddSystem(SceneGraph())
     sg.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    poster = poster_of(cfg)
+    poster = scenario.scene.posters[0]
     add_poster(sg, poster)
     R, p = camera_pose(cfg.goal[:2], cfg.goal[2], cam, scenario.walking.com_height)
     core = _core(cam)
@@ -83,111 +76,6 @@ def decoupled_walking(params, cfg):
                       velocity_weight=vw)
 
 
-def build(scenario, meshcat=None) -> BuiltDiagram:
-    if scenario.servo.robot == "humanoid":
-        return build_humanoid(scenario, meshcat)
-    if scenario.servo.robot != "reduced":
-        raise ValueError(f"servo.robot must be reduced or humanoid, got {scenario.servo.robot!r}")
-    cfg = scenario.servo
-    cam = CameraParameters()
-    params = scenario.walking
-    poster = poster_of(cfg)
-    s_star, Z_star = desired_features(scenario, cam, with_depths=True)
-    if cfg.scheme not in ("coupled", "decoupled"):
-        raise ValueError(f"servo.scheme must be coupled, decoupled or compare, got {cfg.scheme!r}")
-    decoupled = cfg.scheme == "decoupled"
-    from vbdrake.locomotion.systems import WalkingPatternGenerator
-    from vbdrake.servo.systems import DecoupledVisualServo
-
-    gen = (WalkingPatternGenerator(decoupled_walking(params, cfg),
-                                   initial_com_xy=scenario.initial_com,
-                                   initial_yaw=scenario.initial_yaw) if decoupled
-           else _coupled_generator(scenario, cam, s_star, poster))
-
-    def customize(builder, built):
-        from vbdrake.servo.features import FeatureEstimator
-
-        sg = builder.AddNamedSystem("scene_graph", SceneGraph())
-        sg.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-        add_poster(sg, poster)
-        if cfg.occlusions:
-            from vbdrake.servo.systems import Occluder
-
-            occ = builder.AddNamedSystem("occluder", Occluder(
-                sg, cfg.occlusions, poster.center, scenario.initial_com))
-            builder.Connect(occ.get_output_port(), sg.get_source_pose_port(occ.source_id))
-        head = builder.AddNamedSystem("head_camera", head_camera(sg, cam))
-        builder.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
-        builder.Connect(built.plant.GetOutputPort("com_state"), head.GetInputPort("com_state"))
-        builder.Connect(gen.GetOutputPort("trunk_yaw"), head.GetInputPort("trunk_yaw"))
-        core = _core(cam)
-        sensor = builder.AddNamedSystem("camera", RgbdSensor(
-            head.frame_id, head.X_HC("camera"), ColorRenderCamera(core, False),
-            DepthRenderCamera(core, DepthRange(0.06, 29.0))))
-        builder.Connect(sg.get_query_output_port(), sensor.query_object_input_port())
-        est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
-            cam, poster, period=cfg.camera_period))
-        builder.Connect(sensor.color_image_output_port(), est.get_input_port())
-        if decoupled:
-            dune = builder.AddNamedSystem("decoupled_servo", DecoupledVisualServo(
-                cam, s_star, gain=cfg.decoupled_gain, period=cfg.camera_period,
-                sway_period=2 * params.step_period, converged_error=cfg.converged_error,
-                v_max=(cfg.vx_max, cfg.vy_mean_max, cfg.wz_max), Z_star=Z_star,
-                interaction=cfg.decoupled_interaction))
-            builder.Connect(est.get_output_port(), dune.GetInputPort("features"))
-            builder.Connect(built.plant.GetOutputPort("com_state"), dune.GetInputPort("com_state"))
-            builder.Connect(gen.GetOutputPort("trunk_yaw"), dune.GetInputPort("trunk_yaw"))
-            builder.Connect(gen.GetOutputPort("support_phase"), dune.GetInputPort("support_phase"))
-            builder.Connect(dune.get_output_port(), gen.get_reference_velocity_input_port())
-            built.loggers["ref"] = LogVectorOutput(dune.get_output_port(), builder,
-                                                   scenario.control_period)
-            built.systems["servo"] = dune
-        else:
-            builder.Connect(est.get_output_port(), gen.GetInputPort("features"))
-        built.loggers["features"] = LogVectorOutput(est.get_output_port(), builder,
-                                                    scenario.control_period)
-        built.systems.update({"estimator": est, "sensor": sensor})
-        if meshcat is not None:
-            from pydrake.geometry import MeshcatVisualizer
-
-            MeshcatVisualizer.AddToBuilder(builder, sg, meshcat)
-
-    built = build_reduced_diagram(scenario, meshcat, generator=gen, customize=customize,
-                                  connect_reference=not decoupled)
-    est = built.systems["estimator"]
-
-    def extra_metrics(table, context):
-        return servo_metrics(scenario, table, context, built, s_star, poster, cam, est)
-
-    def after_run(out, table, context):
-        from vbdrake.viz.plots import plot_features
-
-        write_features(Path(out) / "features.csv", table["t"],
-                       built.loggers["features"].FindLog(context).data(), s_star)
-        plot_features(Path(out) / "features.csv", Path(out) / "features.png", cam,
-                      title=f"{scenario.name}: visual features ({cfg.scheme})")
-
-    built.extra_metrics = extra_metrics
-    built.after_run = after_run
-    return built
-
-
-def _coupled_generator(scenario, cam, s_star, poster):
-    """The pattern generator with the coupled visual servo as its one piece."""
-    cfg = scenario.servo
-    piece = VisualServoPiece(
-        cam, s_star, visual_weight=cfg.visual_weight,
-        damping_weight=cfg.damping_weight, ramp=cfg.ramp, vx_max=cfg.vx_max, vy_max=cfg.vy_max,
-        standing_damping=cfg.standing_damping, image_constraints=cfg.image_constraints,
-        stop_gain=cfg.stop_gain, standing_margin=cfg.standing_margin,
-        restart_error=cfg.restart_error,
-        zmp_tightening=cfg.zmp_tightening,
-        converged_error=cfg.converged_error, marker_size=poster.marker_size)
-    return WalkingPatternGenerator(scenario.walking, pieces=[piece],
-                                   initial_com_xy=scenario.initial_com,
-                                   initial_yaw=scenario.initial_yaw)
-
-
 def _head_camera(builder, plant, scene_graph, cam: CameraParameters):
     """An RgbdSensor at the humanoid's left camera frame on its head, with the servo camera's
     intrinsics (those the FeatureEstimator normalizes with)."""
@@ -205,7 +93,7 @@ def _humanoid_scene(scenario, builder, poster):
     from vbdrake.control import humanoid_model as hm
 
     plant, sg = AddMultibodyPlant(MultibodyPlantConfig(
-        time_step=scenario.humanoid.plant_time_step, discrete_contact_approximation="lagged"),
+        time_step=scenario.robot.plant_time_step, discrete_contact_approximation="lagged"),
         builder)
     hm.add_humanoid(plant)
     hm.add_ground(plant)
@@ -221,7 +109,7 @@ def humanoid_desired_features(scenario, cam: CameraParameters):
     from vbdrake.control import humanoid_model as hm
 
     cfg = scenario.servo
-    poster = poster_of(cfg)
+    poster = scenario.scene.posters[0]
     b = DiagramBuilder()
     plant, sg = _humanoid_scene(scenario, b, poster)
     sensor = _head_camera(b, plant, sg, cam)
@@ -238,92 +126,6 @@ def humanoid_desired_features(scenario, cam: CameraParameters):
     R_WA = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(plant_ctx).rotation().matrix()
     R_WB = rot_z(cfg.goal[2]) @ cam.R_MC()
     return rotate_features(s, Z, R_WB.T @ R_WA)
-
-
-def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
-    """Coupled servoing on the walking humanoid: MultibodyPlant + SceneGraph (the poster
-    rendered by RenderEngineVtk) -> an RgbdSensor on the head -> FeatureEstimator ->
-    VisualServoGenerator (closed loop on the estimated CoM) -> WholeBodyController -> plant;
-    the humanoid kind's estimators, push and loggers (vbdrake.control.experiment)."""
-    from vbdrake.control import humanoid_model as hm
-    from vbdrake.control.experiment import (
-        add_humanoid_loop,
-        add_humanoid_meshcat,
-        humanoid_columns,
-        humanoid_metrics,
-        humanoid_station,
-    )
-    from vbdrake.servo.features import FeatureEstimator
-    from vbdrake.stations import CameraMount
-
-    cfg = scenario.servo
-    if cfg.scheme != "coupled":
-        raise ValueError(f"servo.robot humanoid runs the coupled scheme, got {cfg.scheme!r}")
-    cam = CameraParameters()
-    poster = poster_of(cfg)
-    s_star, Z_star = humanoid_desired_features(scenario, cam)
-    builder = DiagramBuilder()
-    station = humanoid_station(
-        scenario, cameras=[CameraMount("camera", CameraInfo(cam.width, cam.height, cam.fov_y),
-                                       frame=hm.LEFT_CAMERA)],
-        add_scene=lambda plant, sg: (hm.add_ground(plant), add_poster(sg, poster)))
-    station_system = builder.AddNamedSystem("station", station.diagram)
-    plant = station.plant
-
-    gen = builder.AddNamedSystem("pattern_generator", _coupled_generator(scenario, cam, s_star,
-                                                                         poster))
-    est = builder.AddNamedSystem("feature_estimator", FeatureEstimator(
-        cam, poster, period=cfg.camera_period))
-    builder.Connect(station_system.GetOutputPort("camera_rgb"), est.get_input_port())
-    X_WC = station_system.GetOutputPort("X_WC_camera")
-    stab = builder.AddNamedSystem("feature_stabilizer", FeatureStabilizer(cam, cfg.camera_period))
-    builder.Connect(est.get_output_port(), stab.GetInputPort("features"))
-    builder.Connect(X_WC, stab.GetInputPort("X_WC"))
-    builder.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
-    builder.Connect(stab.get_output_port(), gen.GetInputPort("features"))
-
-    # The servo walks on its visual term: a zero reference velocity.
-    _, loggers = add_humanoid_loop(
-        builder, station_system, scenario, gen, schedule=[(0.0, np.zeros(3))],
-        features=stab.get_output_port(), raw_features=est.get_output_port(), X_WC=X_WC)
-    if meshcat is not None:
-        add_humanoid_meshcat(builder, station_system, meshcat, contacts=False)
-    diagram = builder.Build()
-    diagram.set_name(f"vbdrake_{scenario.name or 'vs-humanoid'}")
-    built = BuiltDiagram(diagram, gen, station_system, loggers,
-                         systems={"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0,
-                                  "estimator": est, "sensor": station.systems["camera"],
-                                  "station": station})
-
-    def initialize(root_context):
-        hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
-                             *scenario.initial_com, scenario.initial_yaw)
-
-    def extra_metrics(table, context):
-        m = humanoid_metrics(scenario, table, context, built)
-        m.update(servo_metrics(scenario, table, context, built, s_star, poster, cam, est))
-        # Besides the CoM and the trunk yaw (as on the reduced robot): the yaw of the feet
-        # it stands on (measured).
-        yaw_feet = math.atan2(np.sin(table["left_sole_yaw"][-1]) + np.sin(table["right_sole_yaw"][-1]),
-                              np.cos(table["left_sole_yaw"][-1]) + np.cos(table["right_sole_yaw"][-1]))
-        m["final_feet_yaw_error_rad"] = float(abs(math.remainder(yaw_feet - cfg.goal[2], 2 * math.pi)))
-        return m
-
-    def after_run(out, table, context):
-        from vbdrake.control.experiment import write_measured_footsteps
-        from vbdrake.viz.plots import plot_features
-
-        write_measured_footsteps(out, table)
-        write_features(Path(out) / "features.csv", table["t"],
-                       loggers["features"].FindLog(context).data(), s_star)
-        plot_features(Path(out) / "features.csv", Path(out) / "features.png", cam,
-                      title=f"{scenario.name}: visual features (coupled, humanoid)")
-
-    built.initialize = initialize
-    built.extra_columns = lambda context: humanoid_columns(loggers, context)
-    built.extra_metrics = extra_metrics
-    built.after_run = after_run
-    return built
 
 
 def write_features(path: Path, t, data, s_star) -> None:
@@ -372,7 +174,8 @@ def convergence(t, err, visible, threshold: float, landings) -> dict:
     return out
 
 
-def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> dict:
+def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
+                  camera_period: float) -> dict:
     cfg = scenario.servo
     data = built.loggers["features"].FindLog(context).data()
     t = table["t"]
@@ -398,7 +201,7 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     raw = built.loggers.get("raw_features", built.loggers["features"]).FindLog(context).data()
     # A row at t_k holds the features of the image taken one camera period earlier (the
     # logger publishes before the estimator's update at t_k): compare with that pose.
-    step = max(1, int(round(cfg.camera_period / scenario.control_period)))
+    step = max(1, int(round(camera_period / scenario.control_period)))
     for k in range(2 * step, n, step):
         if not visible[k]:
             continue
@@ -429,23 +232,20 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est) -> 
     }
 
 
-def run(scenario, out_dir, **kw) -> dict | None:
-    """``servo.scheme: compare`` runs the coupled and the decoupled scheme on the same set-up,
-    each into its own folder, and returns their metrics side by side (the runner writes them
-    to metrics.json): ``status`` is the worst of the two runs' (``vbdrake.scenarios.STATUSES``),
-    ``fell`` whether either fell, ``qp_failures`` their sum. Other schemes return None (the
-    ordinary run)."""
+def run_comparison(scenario, servo, out_dir, **kw) -> dict:
+    """``scheme: compare``: the coupled and the decoupled scheme on the same set-up, each into
+    its own folder, and their metrics side by side (the runner writes them to metrics.json):
+    ``status`` is the worst of the two runs' (``vbdrake.scenarios.STATUSES``), ``fell``
+    whether either fell, ``qp_failures`` their sum."""
     import dataclasses as dc
 
     from vbdrake.scenarios import run_scenario, worst_status
 
-    if scenario.servo.scheme != "compare":
-        return None
     out = Path(out_dir)
     merged = {"scenario": scenario.name}
     for scheme in ("coupled", "decoupled"):
-        sub = dc.replace(scenario, servo=dc.replace(scenario.servo, scheme=scheme),
-                         name=f"{scenario.name}-{scheme}")
+        tasks = [dc.replace(t, scheme=scheme) if t is servo else t for t in scenario.tasks]
+        sub = dc.replace(scenario, tasks=tasks, name=f"{scenario.name}-{scheme}")
         merged[scheme] = run_scenario(sub, out / scheme, **kw)
     runs = [merged[scheme] for scheme in ("coupled", "decoupled")]
     merged["status"] = worst_status(m["status"] for m in runs)
@@ -459,7 +259,7 @@ def run(scenario, out_dir, **kw) -> dict | None:
         c, d = merged["coupled"], merged["decoupled"]
         plot_servo_comparison(
             {"coupled": out / "coupled", "decoupled": out / "decoupled"}, out / "compare.png",
-            threshold=scenario.servo.converged_error,
+            threshold=servo.converged_error,
             title=f"{scenario.name}: coupled ({c['steps_to_converge']} steps) against "
                   f"decoupled ({d['steps_to_converge']} steps)")
     return merged

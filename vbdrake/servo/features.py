@@ -8,7 +8,6 @@ i has its centre at i + 0.5 from the principal point: REFERENCE.md §4) and dept
 marker's pose (PnP, IPPE for a square). :class:`FeatureEstimator` is the LeafSystem.
 """
 
-from __future__ import annotations
 
 import dataclasses as dc
 import math

@@ -1,13 +1,13 @@
-"""The ``rough`` scenario kind: the humanoid walking on rough terrain from its stereo
-reconstruction (thesis ch. 6, Fig. 6.5): the perception-decision-action loop of ch. 1.
-
-Diagram: MultibodyPlant (discrete, 1 ms) + SceneGraph with the textured scene (a board lying
-across the path, or stairs; collision geometry in the plant, textures for the cameras) ->
-two RgbdSensors on the humanoid's head -> StereoDepth -> TsdfEstimator (ICP started from the
-robot's kinematic odometry) -> height map -> WalkingPatternGenerator with the FootholdPiece (footholds, landing
-heights, swing apex, CoM height over the support foot) -> WholeBodyController (early-contact
-compliance) -> plant. With ``rough.perception`` off (``rough-unknown``) there are no cameras
-and no map: the plain generator walks as on flat ground.
+"""The humanoid on rough terrain (thesis ch. 6, Fig. 6.5): the scene's boxes and stairs as the
+plant's ground, what the run measures of the walk over them (landing heights against the true
+terrain, toe stubs, where the time went) and its files (``landings.csv``, ``rough_walk.png``,
+with perception ``heightmap.npz`` and ``surface.ply``). The loop itself is the scenario's
+build (:mod:`vbdrake.scenario.build`): the humanoid station, with ``!StereoTsdf`` perception its
+head cameras -> StereoDepth -> TsdfEstimator (ICP started from the robot's kinematic odometry)
+-> height map -> the generator's FootholdPiece (``!Footholds``: footholds, landing heights,
+swing apex, CoM height over the support foot) -> WholeBodyController (early-contact
+compliance) -> plant. Without perception (``rough-unknown``) the plain generator walks as on
+flat ground.
 """
 
 from __future__ import annotations
@@ -20,39 +20,31 @@ import numpy as np
 
 from vbdrake.control import humanoid_model as hm
 from vbdrake.perception import scenes
-from vbdrake.perception import stereo as st
-from vbdrake.scenarios import BuiltDiagram
 
 
-def posture(scenario) -> dict:
-    """The nominal posture with the scenario's neck tilt (held by the controller)."""
-    q = hm.nominal_posture()
-    q["neck_tilt"] = math.radians(scenario.rough.neck_tilt_deg)
-    return q
-
-
-def start_polygon(scenario) -> np.ndarray:
-    """``rough.known_start`` as a ccw polygon in world."""
-    x0, x1, y0, y1 = scenario.rough.known_start
+def start_polygon(scenario, known_start) -> np.ndarray:
+    """The footholds' ``known_start`` (x0, x1, y0, y1 in the robot's initial frame) as a ccw
+    polygon in world."""
+    x0, x1, y0, y1 = known_start
     c, s = math.cos(scenario.initial_yaw), math.sin(scenario.initial_yaw)
     px, py = scenario.initial_com
     local = np.array([[x1, y1], [x0, y1], [x0, y0], [x1, y0]])
     return local @ np.array([[c, s], [-s, c]]) + np.array([px, py])
 
 
-def map_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The TSDF's box: from behind the start to ``map_length`` ahead, floor to above the
-    highest box (axis-aligned, for a walk along +x)."""
-    r, cfg = scenario.rough, scenario.reconstruction
+def map_bounds(scenario, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """The TSDF's box on the walking humanoid (``cfg``: its StereoTsdf): from behind the start
+    to ``map_length`` ahead, floor to above the highest box (axis-aligned, for a walk along
+    +x)."""
     x0, y0 = scenario.initial_com
-    top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(cfg)] + [0.0])
+    top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(scenario.scene)] + [0.0])
     m = cfg.volume_margin
-    lo = np.array([x0 - 0.4, y0 - r.map_half_width, -m])
-    hi = np.array([x0 + r.map_length, y0 + r.map_half_width, top + m])
+    lo = np.array([x0 - 0.4, y0 - cfg.map_half_width, -m])
+    hi = np.array([x0 + cfg.map_length, y0 + cfg.map_half_width, top + m])
     return lo, hi
 
 
-def add_terrain(plant, scene_graph, cfg, friction: float = hm.SOLE_FRICTION) -> list:
+def add_terrain(plant, scene_graph, scene, friction: float = hm.SOLE_FRICTION) -> list:
     """The ground (a half-space) and the scene's boxes as collision geometry welded to the
     world; their textured visuals for the cameras and Meshcat go to SceneGraph
     (:func:`vbdrake.perception.scenes.add_scene`). Returns the boxes."""
@@ -63,11 +55,11 @@ def add_terrain(plant, scene_graph, cfg, friction: float = hm.SOLE_FRICTION) -> 
     mu = CoulombFriction(friction, friction)
     world = plant.world_body()
     plant.RegisterCollisionGeometry(world, RigidTransform(), HalfSpace(), "ground_collision", mu)
-    boxes = scenes.scene_boxes(cfg)
+    boxes = scenes.scene_boxes(scene)
     for b in boxes:
         plant.RegisterCollisionGeometry(world, RigidTransform(RotationMatrix(b.R_WB()), list(b.center)),
                                         Box(*b.size), f"{b.name}_collision", mu)
-    scenes.add_scene(scene_graph, cfg)
+    scenes.add_scene(scene_graph, scene)
     return boxes
 
 
@@ -81,101 +73,6 @@ def true_height(boxes, x, y) -> np.ndarray:
         inside = (np.abs(p[..., 0]) <= b.size[0] / 2) & (np.abs(p[..., 1]) <= b.size[1] / 2)
         z = np.where(inside, np.maximum(z, b.center[2] + b.size[2] / 2), z)
     return z
-
-
-def build(scenario, meshcat=None) -> BuiltDiagram:
-    from pydrake.systems.framework import DiagramBuilder
-
-    from vbdrake.control.experiment import (
-        add_humanoid_loop,
-        add_humanoid_meshcat,
-        humanoid_columns,
-        humanoid_station,
-    )
-    from vbdrake.locomotion.pieces import VelocityPiece
-    from vbdrake.locomotion.systems import WalkingPatternGenerator
-    from vbdrake.stations import CameraMount
-    from vbdrake.terrain.systems import FootholdPiece, ToeStubMonitor
-
-    rough, cfg, params = scenario.rough, scenario.reconstruction, scenario.walking
-    rough.validate()
-    cfg.validate()
-    builder = DiagramBuilder()
-    intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
-    cameras = ([CameraMount("left_camera", intr.camera_info(), frame=hm.LEFT_CAMERA),
-                CameraMount("right_camera", intr.camera_info(), frame=hm.RIGHT_CAMERA)]
-               if rough.perception else [])
-    boxes = []
-    q_posture = posture(scenario)
-    station = humanoid_station(scenario, cameras=cameras, posture=q_posture,
-                               add_scene=lambda plant, sg: boxes.extend(add_terrain(plant, sg, cfg)))
-    station_system = builder.AddNamedSystem("station", station.diagram)
-    plant, scene_graph = station.plant, station.scene_graph
-
-    common = dict(initial_com_xy=scenario.initial_com, initial_yaw=scenario.initial_yaw)
-    pieces = [VelocityPiece()]
-    if rough.perception:
-        pieces.append(FootholdPiece(params, rough.footholds,
-                                    known_ground=[(start_polygon(scenario), 0.0)],
-                                    height_bias=rough.map_height_bias))
-    gen = WalkingPatternGenerator(params, pieces=pieces, **common)
-    gen = builder.AddNamedSystem("pattern_generator", gen)
-    _, loggers = add_humanoid_loop(builder, station_system, scenario, gen)
-    stubs = builder.AddNamedSystem("toe_stubs", ToeStubMonitor(plant, scene_graph))
-    builder.Connect(station_system.GetOutputPort("contact_results"), stubs.get_input_port())
-
-    systems = {"plant": plant, "wbc": station.systems["wbc"], "q0": station.q0, "boxes": boxes,
-               "stubs": stubs, "scene_graph": scene_graph, "station": station}
-    if rough.perception:
-        from vbdrake.perception.systems import StereoDepth, TsdfEstimator
-
-        period = cfg.camera_period
-        offset = 0.4 * scenario.humanoid.plant_time_step  # between two plant steps
-        stereo = builder.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
-                                                                    seed=scenario.seed))
-        builder.Connect(station_system.GetOutputPort("left_camera_rgb"),
-                        stereo.GetInputPort("left_image"))
-        builder.Connect(station_system.GetOutputPort("right_camera_rgb"),
-                        stereo.GetInputPort("right_image"))
-        # the robot's kinematic odometry of its left camera: the TSDF's ICP prior
-        odometry = station_system.GetOutputPort("X_WC_left_camera")
-        ctx0 = plant.CreateDefaultContext()
-        plant.SetPositions(ctx0, station.q0)
-        X_WC0 = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(ctx0).GetAsMatrix4()
-        est = builder.AddNamedSystem("tsdf_estimator", TsdfEstimator(
-            cfg, intr, map_bounds(scenario), X_WC0, period, 1.5 * offset))
-        builder.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
-        builder.Connect(odometry, est.GetInputPort("X_WC_odometry"))
-        builder.Connect(est.GetOutputPort("heightmap"), gen.GetInputPort("height_map"))
-        systems.update({"stereo": stereo, "estimator": est,
-                        "left_camera": station.systems["left_camera"],
-                        "right_camera": station.systems["right_camera"],
-                        "camera_true_log": _log(builder, odometry, period, "camera_true")})
-    if meshcat is not None:
-        add_humanoid_meshcat(builder, station_system, meshcat)
-    diagram = builder.Build()
-    diagram.set_name(f"vbdrake_{scenario.name or 'rough'}")
-    built = BuiltDiagram(diagram, gen, station_system, loggers, systems=systems)
-
-    def initialize(root_context):
-        hm.set_standing_pose(plant, plant.GetMyContextFromRoot(root_context),
-                             *scenario.initial_com, scenario.initial_yaw, posture=q_posture)
-        systems["wall0"] = time.perf_counter()  # for the time budget
-
-    built.initialize = initialize
-    built.extra_columns = lambda context: humanoid_columns(loggers, context)
-    built.extra_metrics = lambda table, context: rough_metrics(scenario, table, context, built)
-    built.after_run = lambda out, table, context: write_outputs(Path(out), scenario, table,
-                                                                context, built, meshcat)
-    return built
-
-
-def _log(builder, port, period, name):
-    from pydrake.systems.primitives import LogVectorOutput
-
-    logger = LogVectorOutput(port, builder, period)
-    logger.set_name(f"log_{name}")
-    return logger
 
 
 def landed_footsteps(scenario, table, built, context) -> list[dict]:
@@ -224,7 +121,7 @@ def rough_metrics(scenario, table, context, built) -> dict:
         "toe_stubs": len(stubs),
         "toe_stub_events": stubs[:20],
     })
-    est = built.systems.get("estimator")
+    est = built.systems.get("tsdf_estimator")
     if est is not None:
         m.update(perception_metrics(scenario, built, context))
     m.update(time_budget(scenario, built, context))
@@ -234,7 +131,7 @@ def rough_metrics(scenario, table, context, built) -> dict:
 
 def perception_metrics(scenario, built, context) -> dict:
     """Tracking against the true camera pose, and where the time went."""
-    est, stereo = built.systems["estimator"], built.systems["stereo"]
+    est, stereo = built.systems["tsdf_estimator"], built.systems["stereo"]
     log = built.systems["camera_true_log"].FindLog(context)
     t_true, X_true = log.sample_times(), log.data()
     errs = []
@@ -265,7 +162,7 @@ def time_budget(scenario, built, context) -> dict:
     st_ = built.generator.generator_state(built.generator.GetMyContextFromRoot(context))
     parts = {"whole_body_controller": 1e-3 * float(np.sum(wbc.tick_ms)),
              "pattern_generator_mpc": 1e-3 * float(np.sum(st_.solve_ms))}
-    est = built.systems.get("estimator")
+    est = built.systems.get("tsdf_estimator")
     if est is not None:
         parts["stereo_matching"] = 1e-3 * float(np.sum(built.systems["stereo"].stereo_ms))
         parts["tsdf_pipeline"] = 1e-3 * float(sum(sum(h["times_ms"].values()) for h in est.history))
@@ -286,7 +183,7 @@ def write_outputs(out: Path, scenario, table, context, built, meshcat=None) -> N
         for s in built.systems.get("landed", []):
             w.writerow([s["side"], f"{s['t_land']:.3f}", f"{s['x']:.4f}", f"{s['y']:.4f}",
                         f"{s['z_planned']:.4f}", f"{s['z_true']:.4f}", f"{s['z_sole']:.4f}"])
-    est = built.systems.get("estimator")
+    est = built.systems.get("tsdf_estimator")
     if est is not None:
         from vbdrake.perception.experiment import draw_mesh
         from vbdrake.perception.mesh import volume_mesh, write_ply
@@ -329,7 +226,7 @@ def plot_rough(path, scenario, table, built) -> None:
     xs = np.linspace(min(table["com_x"]) - 0.5, max(table["com_x"]) + 1.0, 800)
     ax[0].fill_between(xs, -0.02, true_height(boxes, xs, 0.1 * np.ones_like(xs)), color="0.8",
                        label="true terrain (y = 0.1)")
-    est = built.systems.get("estimator")
+    est = built.systems.get("tsdf_estimator")
     if est is not None:
         from vbdrake.perception.systems import heightmap_of
 

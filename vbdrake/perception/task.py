@@ -1,0 +1,130 @@
+"""The stereo reconstruction's components (thesis ch. 6): ``perception: [!StereoTsdf {...}]`` and
+the footholds of its height map, ``constraints: [!Footholds {...}]``.
+
+:class:`StereoPerception` mounts the stereo pair (on the reduced robot's head frame; on the
+humanoid's camera frames), computes disparity and depth (:class:`~vbdrake.perception.systems.
+StereoDepth`) and fuses it into a TSDF (:class:`~vbdrake.perception.systems.TsdfEstimator`;
+on the humanoid its ICP starts from the robot's kinematic odometry of the left camera). Its
+``heightmap`` is the footholds' map. With ``evaluate`` it records the true frames
+(:class:`~vbdrake.perception.systems.FrameRecorder`) and the run measures the reconstruction
+against the scene (:func:`vbdrake.perception.experiment.evaluate`: surface error,
+completeness, ATE; ``surface.ply``, ``heightmap.npz``, the plots).
+
+:class:`FootholdConstraint` gives the generator the :class:`~vbdrake.terrain.systems.
+FootholdPiece` on that height map.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from vbdrake.scenario.build import Component
+
+
+class StereoPerception(Component):
+    def intrinsics(self):
+        from vbdrake.perception import stereo as st
+
+        cfg = self.config
+        return st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
+
+    def cameras(self, asm):
+        from vbdrake.perception import stereo as st
+        from vbdrake.stations import CameraMount
+
+        cfg, info = self.config, self.intrinsics().camera_info()
+        if asm.humanoid:
+            from vbdrake.control import humanoid_model as hm
+
+            return [CameraMount("left_camera", info, frame=hm.LEFT_CAMERA),
+                    CameraMount("right_camera", info, frame=hm.RIGHT_CAMERA)]
+        mount = st.head_mount(cfg, self.scenario.walking.com_height)
+        return [CameraMount(f"{side}_camera", info, X_HC=st.X_HC(cfg, side), head_mount=mount)
+                for side in ("left", "right")]
+
+    def timing(self, asm) -> tuple[float, float]:
+        """(offset of the stereo frames, offset of their fusion) within a step: the images,
+        the ground truth and the fusion all see one robot state."""
+        if asm.humanoid:  # between two plant steps
+            offset = 0.4 * self.scenario.robot.plant_time_step
+            return offset, 1.5 * offset
+        dt = self.scenario.control_period  # the cart-table's step
+        return 0.4 * dt, 0.6 * dt
+
+    def add(self, asm):
+        from vbdrake.perception.systems import FrameRecorder, StereoDepth, TsdfEstimator
+
+        cfg, sc, b = self.config, self.scenario, asm.builder
+        intr = self.intrinsics()
+        period = cfg.camera_period
+        offset, fusion = self.timing(asm)
+        stereo = b.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
+                                                              seed=sc.seed))
+        b.Connect(asm.port("left_camera_rgb"), stereo.GetInputPort("left_image"))
+        b.Connect(asm.port("right_camera_rgb"), stereo.GetInputPort("right_image"))
+        if asm.humanoid:
+            from vbdrake.control import humanoid_model as hm
+            from vbdrake.terrain.experiment import map_bounds
+
+            plant = asm.station.plant
+            ctx0 = plant.CreateDefaultContext()
+            plant.SetPositions(ctx0, asm.station.q0)
+            X_WC0 = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(ctx0).GetAsMatrix4()
+            bounds = map_bounds(sc, cfg)
+        else:
+            from vbdrake.perception.experiment import initial_camera_pose, volume_bounds
+
+            X_WC0, bounds = initial_camera_pose(sc), volume_bounds(sc)
+        est = b.AddNamedSystem("tsdf_estimator", TsdfEstimator(cfg, intr, bounds, X_WC0, period,
+                                                               fusion))
+        b.Connect(stereo.GetOutputPort("frame"), est.GetInputPort("stereo_frame"))
+        if asm.humanoid:  # the robot's kinematic odometry of its left camera: the ICP prior
+            b.Connect(asm.port("X_WC_left_camera"), est.GetInputPort("X_WC_odometry"))
+            asm.log("camera_true", asm.port("X_WC_left_camera"), period)  # its ATE's truth
+        asm.systems.update({"stereo": stereo, "tsdf_estimator": est,
+                            "left_camera": asm.station.systems["left_camera"],
+                            "right_camera": asm.station.systems["right_camera"]})
+        asm.systems["heightmap"] = est.GetOutputPort("heightmap")
+        if cfg.evaluate:
+            rec = b.AddNamedSystem("frame_recorder", FrameRecorder(
+                cfg, intr, period, fusion, keep_images=cfg.record_frames))
+            b.Connect(asm.port("X_WC_left_camera"), rec.GetInputPort("X_WC_true"))
+            b.Connect(asm.port("left_camera_depth"), rec.GetInputPort("depth_true"))
+            b.Connect(stereo.GetOutputPort("frame"), rec.GetInputPort("stereo_frame"))
+            asm.systems["recorder"] = rec
+
+    def metrics(self, asm, table, context):
+        if not self.config.evaluate:
+            return {}  # the humanoid's terrain metrics include perception's
+        from vbdrake.perception.experiment import evaluate
+
+        self._evaluation = evaluate(self.scenario, asm)
+        return self._evaluation["metrics"]
+
+    def outputs(self, asm, out, table, context):
+        if not self.config.evaluate:
+            return
+        from vbdrake.perception.experiment import evaluate, write_outputs
+
+        ev = getattr(self, "_evaluation", None) or evaluate(self.scenario, asm)
+        write_outputs(Path(out), self.scenario, asm, ev, asm.meshcat)
+
+
+class FootholdConstraint(Component):
+    def pieces(self, asm):
+        from vbdrake.scenario.schema import StereoTsdf
+        from vbdrake.terrain.experiment import start_polygon
+        from vbdrake.terrain.systems import FootholdPiece
+
+        cfg = self.config
+        if self.scenario.find(StereoTsdf) is None:
+            raise ValueError(f"scenario {self.scenario.name!r}: the !Footholds constraint needs "
+                             f"a height map: add !StereoTsdf perception")
+        params = self.scenario.walking
+        return [FootholdPiece(params, cfg, known_ground=[(start_polygon(self.scenario,
+                                                                        cfg.known_start), 0.0)],
+                              height_bias=cfg.map_height_bias)]
+
+    def add(self, asm):
+        asm.builder.Connect(asm.systems["heightmap"], asm.generator.GetInputPort("height_map"))

@@ -1,0 +1,296 @@
+"""The scenario schema: robot x scene x perception x tasks (x constraints), one YAML file each.
+
+A scenario is loaded with ``pydrake.common.yaml.yaml_load_typed``; the robot, each perception
+item, each task and each constraint is a tagged union member (``!Humanoid``, ``!StereoTsdf``,
+``!Planner`` ...), as Drake's HardwareStation scenarios tag their model drivers::
+
+    robot: !Humanoid {}
+    scene:
+      terrain: stairs
+      stairs: {count: 3, rise: 0.08, run: 0.35, start: 1.2}
+    perception:
+      - !StereoTsdf {camera_period: 0.2, heightmap_cell: 0.01}
+    tasks:
+      - !Velocity {commands: [{t: 0, v: [0.2, 0, 0]}, {t: 15, v: [0, 0, 0]}]}
+    constraints:
+      - !Footholds {edge_margin: 0.015, sample_spacing: 0.01}
+
+:func:`vbdrake.scenario.build.build` turns one into a Drake diagram: the robot's station
+(:mod:`vbdrake.stations`) in its scene, the perception chain on its cameras, the pattern
+generator with a piece per task and constraint, the loggers.
+"""
+
+
+import dataclasses as dc
+import math
+import typing
+
+from vbdrake.locomotion.footholds import FootholdParameters
+from vbdrake.parameters import WalkingParameters
+from vbdrake.planning.config import Obstacle, PlannerConfig
+from vbdrake.perception.config import ReconstructionConfig, SceneObject, StairsConfig
+from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.config import ServoConfig
+
+
+# ----------------------------------------------------------------------------------------
+# The robot
+# ----------------------------------------------------------------------------------------
+@dc.dataclass
+class Reduced:
+    """The cart-table robot (``CartTablePlant``) with, when perception asks for them, cameras on
+    a head frame that follows its CoM and trunk yaw."""
+
+    closed_loop: bool = True  # the generator reads the measured CoM (False: its own plan)
+    # Fell: CoM farther than this from the support feet (the reduced model has no ground).
+    fall_distance: float = 0.6
+
+
+@dc.dataclass
+class Humanoid:
+    """The MultibodyPlant humanoid held by the whole-body controller."""
+
+    plant_time_step: float = 0.001  # s, MultibodyPlant discrete step (SAP)
+    controller_period: float = 0.001  # s, whole-body QP rate (1 ms or 2 ms)
+    # The neck tilts the head down (deg) so that the stereo pair sees the ground from about
+    # 0.3 m ahead of the feet (the cameras' own 32 deg pitch alone starts the view 1 m ahead).
+    neck_tilt_deg: float = 0.0
+    # The run stops as fallen once the estimated CoM is farther than this from the feet
+    # (metrics.json's ``fell`` also counts the pelvis below 0.5 m or a contact off the soles).
+    fall_distance: float = 0.6
+
+
+Robot = typing.Union[Reduced, Humanoid]
+
+
+# ----------------------------------------------------------------------------------------
+# The scene
+# ----------------------------------------------------------------------------------------
+TERRAINS = ("flat", "floor-objects", "stairs")
+
+
+@dc.dataclass
+class Scene:
+    """What the robot walks in and looks at.
+
+    ``terrain``: ``flat`` (the bare ground), ``floor-objects`` (a textured floor with the
+    ``objects``: books, boxes, boards) or ``stairs`` (the floor, the ``stairs`` and the
+    ``objects``). ``posters``: marker posters (the servo's target is the first). ``occlusions``:
+    [[t0, t1]] intervals a panel hides the first poster. ``obstacles``: discs the planner keeps
+    away from (the thesis's global planner; not drawn)."""
+
+    terrain: str = "flat"
+    objects: list[SceneObject] = dc.field(default_factory=list)
+    stairs: StairsConfig = dc.field(default_factory=StairsConfig)
+    posters: list[PosterConfig] = dc.field(default_factory=list)
+    occlusions: list[list[float]] = dc.field(default_factory=list)
+    obstacles: list[Obstacle] = dc.field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------------------
+# Perception
+# ----------------------------------------------------------------------------------------
+@dc.dataclass
+class MarkerFeatures:
+    """The head camera and the marker detector: the first poster's corners as normalized image
+    features (thesis ch. 4), every ``camera_period``."""
+
+    camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)
+
+    def validate(self) -> None:
+        if not (math.isfinite(self.camera_period) and self.camera_period > 0):
+            raise ValueError(f"camera_period must be a positive number, got {self.camera_period!r}")
+
+
+@dc.dataclass
+class StereoTsdf(ReconstructionConfig):
+    """The stereo pair, disparity, the TSDF (ICP on the kinematic odometry) and the height map
+    (thesis ch. 6). ``evaluate``: the reconstruction's own metrics and files (surface error,
+    completeness, ATE, ``surface.ply``; the ``reconstruct-*`` scenarios)."""
+
+    evaluate: bool = False
+    # The map's extent ahead of the initial CoM (m) and to each side.
+    map_length: float = 4.0
+    map_half_width: float = 1.0
+
+
+Perception = typing.Union[MarkerFeatures, StereoTsdf]
+
+
+# ----------------------------------------------------------------------------------------
+# Tasks
+# ----------------------------------------------------------------------------------------
+@dc.dataclass
+class VelocityCommand:
+    """From time ``t`` on, the reference velocity is ``v`` = (vx, vy, yaw rate), robot frame."""
+
+    t: float = 0.0
+    v: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dc.dataclass
+class Velocity:
+    """Track a reference velocity (eq. 3.14): ``reference_velocity`` until ``stop_time`` (then
+    zero), or the piecewise-constant ``commands``."""
+
+    reference_velocity: list[float] = dc.field(default_factory=lambda: [0.2, 0.0, 0.0])
+    stop_time: float = math.inf
+    commands: list[VelocityCommand] = dc.field(default_factory=list)
+
+    def validate(self) -> None:
+        for label, v in [("reference_velocity", self.reference_velocity)] + [
+                (f"commands[{i}].v", c.v) for i, c in enumerate(self.commands)]:
+            if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"{label} must be 3 finite numbers (vx, vy, yaw rate), got {v!r}")
+        if not self.stop_time > 0:
+            raise ValueError(f"stop_time must be positive (.inf: never), got {self.stop_time!r}")
+        times = {}
+        for i, c in enumerate(self.commands):
+            if not (math.isfinite(c.t) and c.t >= 0):
+                raise ValueError(f"commands[{i}].t must be a time >= 0, got {c.t!r}")
+            if c.t in times:
+                raise ValueError(f"commands[{times[c.t]}] and commands[{i}] both start at "
+                                 f"t = {c.t!r}")
+            times[c.t] = i
+
+
+@dc.dataclass
+class Planner(PlannerConfig):
+    """Walk the vector field of the shortest paths that keep the landmark in view (ch. 5)."""
+
+
+@dc.dataclass
+class Servo(ServoConfig):
+    """Visual servoing to where the desired features were seen (ch. 4): coupled (in the MPC),
+    decoupled (Dune et al.) or both compared."""
+
+
+Task = typing.Union[Velocity, Planner, Servo]
+
+
+# ----------------------------------------------------------------------------------------
+# Constraints
+# ----------------------------------------------------------------------------------------
+@dc.dataclass
+class Footholds(FootholdParameters):
+    """The footholds of the reconstructed height map (ch. 6.1): no sole across an edge or on
+    unknown ground, landing heights and swing apexes from the map."""
+
+    # The ground the robot is placed on, (x0, x1, y0, y1) in its initial frame: taken as known
+    # at the soles' height where the map has nothing (the cameras never see it).
+    known_start: list[float] = dc.field(default_factory=lambda: [-0.3, 0.45, -0.4, 0.4])
+    # m added to every reconstructed height before the generator reads it: a miscalibrated map.
+    map_height_bias: float = 0.0
+
+    def validate(self) -> None:
+        FootholdParameters(**{f.name: getattr(self, f.name)
+                              for f in dc.fields(FootholdParameters)}).validate()
+        k = self.known_start
+        if len(k) != 4 or not (k[0] < k[1] and k[2] < k[3]):
+            raise ValueError(f"known_start must be (x0, x1, y0, y1) with x0 < x1 and y0 < y1, "
+                             f"got {k}")
+        if not (math.isfinite(self.map_height_bias) and abs(self.map_height_bias) < 0.1):
+            raise ValueError(f"map_height_bias must be a finite number under 0.1 m, "
+                             f"got {self.map_height_bias!r}")
+
+
+Constraint = typing.Union[Footholds]
+
+
+# ----------------------------------------------------------------------------------------
+# The scenario
+# ----------------------------------------------------------------------------------------
+@dc.dataclass
+class Push:
+    """A force on the CoM (reduced) or the pelvis (humanoid), ``force`` = (fx, fy) in N
+    (world), from ``t`` for ``duration`` s."""
+
+    t: float = 5.0
+    duration: float = 0.1
+    force: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
+
+
+@dc.dataclass
+class Scenario:
+    name: str = ""
+    description: str = ""
+    duration: float = 12.0  # simulated seconds
+    control_period: float = 0.005  # logging rate (and the cart-table plant's step), s
+    seed: int = 0
+    initial_com: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
+    initial_yaw: float = 0.0
+    walking: WalkingParameters = dc.field(default_factory=WalkingParameters)
+    robot: Robot = dc.field(default_factory=Reduced)
+    scene: Scene = dc.field(default_factory=Scene)
+    perception: list[Perception] = dc.field(default_factory=list)
+    tasks: list[Task] = dc.field(default_factory=lambda: [Velocity()])
+    constraints: list[Constraint] = dc.field(default_factory=list)
+    pushes: list[Push] = dc.field(default_factory=list)
+
+    # -- what is in it -------------------------------------------------------------------
+    def find(self, kind):
+        """The first item of that type among the robot, perception, tasks and constraints,
+        or None."""
+        for item in [self.robot, *self.perception, *self.tasks, *self.constraints]:
+            if isinstance(item, kind):
+                return item
+        return None
+
+    @property
+    def is_humanoid(self) -> bool:
+        return isinstance(self.robot, Humanoid)
+
+    @property
+    def kind(self) -> str:
+        """What the scenario is mainly about (the campaign's default plots, the README's
+        table): planner, servo, rough, reconstruct, humanoid or walking."""
+        if self.find(Planner) is not None:
+            return "planner"
+        if self.find(Servo) is not None:
+            return "servo"
+        if self.is_humanoid and self.scene.terrain != "flat":
+            return "rough"
+        stereo = self.find(StereoTsdf)
+        if stereo is not None and stereo.evaluate:
+            return "reconstruct"
+        return "humanoid" if self.is_humanoid else "walking"
+
+    @property
+    def fall_distance(self) -> float:
+        """The run stops as fallen once the CoM is farther than this from the feet."""
+        return self.robot.fall_distance
+
+    def command_schedule(self) -> list:
+        """[(t, v)] of the velocity task (sorted, piecewise constant from each t on); zero
+        without one."""
+        task = self.find(Velocity)
+        if task is None:
+            import numpy as np
+
+            return [(0.0, np.zeros(3))]
+        from vbdrake.scenario.build import command_schedule
+
+        return command_schedule(task)
+
+    # -- the chapters' configurations, where the scenario has them (views, not copies) -----
+    @property
+    def planner(self) -> Planner:
+        return self._need(Planner, "a !Planner task")
+
+    @property
+    def servo(self) -> Servo:
+        return self._need(Servo, "a !Servo task")
+
+    @property
+    def reconstruction(self) -> StereoTsdf:
+        return self._need(StereoTsdf, "!StereoTsdf perception")
+
+    @property
+    def footholds(self) -> Footholds:
+        return self._need(Footholds, "a !Footholds constraint")
+
+    def _need(self, kind, what):
+        item = self.find(kind)
+        if item is None:
+            raise ValueError(f"scenario {self.name!r} has no {what}")
+        return item
