@@ -31,8 +31,10 @@ from vbdrake.locomotion.support import (
 )
 from vbdrake.parameters import FootGeometry, WalkingParameters
 from vbdrake.viz.meshcat_walking import (
+    MESHCAT_FOV_DEG,
     WalkingMeshcatVisualizer,
     draw_footstep_plan,
+    frame_walk,
     save_replay,
 )
 from vbdrake.viz.plots import (
@@ -434,3 +436,51 @@ def test_draw_footstep_plan(meshcat):
     assert meshcat.HasPath("/plan/000_left") and not meshcat.HasPath("/plan/002_left")
     with pytest.raises(ValueError, match="side"):
         draw_footstep_plan(meshcat, [("middle", 0.0, 0.0, 0.0)], FOOT, prefix="/plan")
+
+
+def _in_view(points, camera, target, aspect):
+    """(horizontal, vertical) of each point in units of the view's half-width and half-height
+    (within [-1, 1]: on screen), the camera looking from ``camera`` at ``target``, z up."""
+    f = (target - camera) / np.linalg.norm(target - camera)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    q = np.asarray(points) - camera
+    t = math.tan(0.5 * math.radians(MESHCAT_FOV_DEG))
+    depth = q @ f
+    assert np.all(depth > 0), "behind the camera"
+    return np.column_stack([(q @ r) / (depth * t * aspect), (q @ u) / (depth * t)])
+
+
+@pytest.mark.parametrize("path", [
+    [(0.0, 0.0), (2.0, 0.0)],  # straight ahead
+    [(0.5, 2.5), (0.0, 0.0), (-3.0, 0.0)],  # a planner's start, landmark, goal
+    [(1.0, -1.0)],  # standing still
+])
+def test_frame_walk_keeps_the_path_and_the_robot_in_view(meshcat, path):
+    """Every point of the path, on the ground and at the robot's height, is in the view's
+    central ``fill``; the camera is on the walk's right (the robot seen from its side) and
+    above; the camera and its target reach the replay."""
+    top, fill = 1.6, 0.8
+    camera, target = frame_walk(meshcat, path, top=top, fill=fill)
+    pts = np.array(path, float)
+    corners = [[x, y, z] for x, y in pts for z in (0.0, top)]
+    v = _in_view(corners, camera, target, aspect=4.0 / 3.0)
+    assert np.all(np.abs(v) <= fill + 1e-9), v
+    assert np.max(np.abs(v)) > 0.4 * fill  # and not lost in the middle of a wide view
+    d = pts[-1] - pts[0]
+    d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0.05 else np.array([1.0, 0.0])
+    left = np.array([-d[1], d[0]])
+    assert (camera[:2] - target[:2]) @ left < 0 and camera[2] > target[2] > 0
+    html = meshcat.StaticHtml()
+    commands = b"".join(_embedded_commands(html))
+    assert b"set_target" in commands and b"/Cameras/default/rotated/<object>" in commands
+
+
+def test_frame_walk_caps_the_framed_length(meshcat):
+    """A long walk is framed over its first ``max_length`` m (the robot stays visible)."""
+    far = frame_walk(meshcat, [(0.0, 0.0), (20.0, 0.0)], max_length=5.0)
+    near = frame_walk(meshcat, [(0.0, 0.0), (5.0, 0.0)], max_length=5.0)
+    np.testing.assert_allclose(far[0], near[0])
+    with pytest.raises(ValueError, match="path_xy"):
+        frame_walk(meshcat, [(0.0, math.nan)])

@@ -151,6 +151,26 @@ class Scenario:
             sched.append((self.stop_time, np.zeros(3)))
         return sched
 
+    def commanded_path(self, dt: float = 0.1) -> np.ndarray:
+        """The CoM path (x, y) the command schedule asks for, every ``dt`` s from the initial CoM
+        and yaw to ``duration``: each command's (vx, vy) in the robot's frame and its yaw rate,
+        integrated. The walk a replay's camera frames (what the robot does may differ: the
+        footsteps' lag, a push, a fall; another system may drive the reference)."""
+        sched = self.command_schedule()
+        p = np.array(self.initial_com, float)
+        yaw = float(self.initial_yaw)
+        path = [p.copy()]
+        t = 0.0
+        while t < self.duration - 1e-9:
+            h = min(dt, self.duration - t)
+            v = next(v for ts, v in reversed(sched) if ts <= t + 1e-9)  # sched starts at 0
+            c, s_ = math.cos(yaw + 0.5 * h * v[2]), math.sin(yaw + 0.5 * h * v[2])
+            p = p + h * np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
+            yaw += h * v[2]
+            t += h
+            path.append(p.copy())
+        return np.array(path)
+
 
 # The scenario's own numbers that may be infinite (stop_time: never); the config blocks'
 # infinite values (a speed bound of .inf: none) are theirs to judge. NaN is refused anywhere.
@@ -403,6 +423,9 @@ class BuiltDiagram:
     # whether the scenario's reference_velocity source drives the generator (metrics.json's
     # reference_velocity is null when another system -- a servo, the planner -- does)
     reference_connected: bool = True
+    # points (x, y) the walk is expected to pass, start first, for the replay's camera
+    # (viz.meshcat_walking.frame_walk); None: the scenario's commanded_path()
+    view_path: object = None
 
 
 ReducedDiagram = BuiltDiagram  # the reduced diagram's name in the tutorial and older code
@@ -1022,6 +1045,11 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
     if realtime:
         simulator.set_target_realtime_rate(1.0)
     if meshcat is not None:
+        from vbdrake.viz.meshcat_walking import frame_walk
+
+        # The replay opens on the robot and where it is to walk; 2 c_z: the robot's height.
+        frame_walk(meshcat, scenario.commanded_path() if rd.view_path is None else rd.view_path,
+                   top=2.0 * scenario.walking.com_height)
         meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=True)
     simulator.Initialize()
     wall0 = time.perf_counter()

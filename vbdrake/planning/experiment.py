@@ -210,6 +210,9 @@ def build(scenario, meshcat=None):
                                                              context)
         built.systems["planner_vector_field"] = vf
         built.systems["plan"] = plan
+        # the replay's camera: from the start round the landmark to the goal (the planner
+        # drives the reference, not the scenario's commands)
+        built.view_path = [list(scenario.initial_com), list(plan.landmark), list(cfg.goal)]
 
     return build_reduced_diagram(scenario, meshcat, generator=gen, customize=customize)
 

@@ -169,7 +169,14 @@ def build(scenario, meshcat=None) -> BuiltDiagram:
 
     built.extra_metrics = extra_metrics
     built.after_run = after_run
+    built.view_path = servo_view_path(scenario, poster)
     return built
+
+
+def servo_view_path(scenario, poster) -> list:
+    """What the replay's camera frames: the start, the poster and the goal (the servo drives
+    the reference, not the scenario's commands)."""
+    return [list(scenario.initial_com), list(poster.center[:2]), list(scenario.servo.goal[:2])]
 
 
 def _coupled_generator(scenario, cam, s_star, poster):
@@ -323,6 +330,7 @@ def build_humanoid(scenario, meshcat=None) -> BuiltDiagram:
     built.extra_columns = lambda context: humanoid_columns(loggers, context)
     built.extra_metrics = extra_metrics
     built.after_run = after_run
+    built.view_path = servo_view_path(scenario, poster)
     return built
 
 

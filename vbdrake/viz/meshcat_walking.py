@@ -1,4 +1,5 @@
-"""Meshcat drawing of the reduced walking model: feet, CoM, ZMP and their traces.
+"""Meshcat drawing of the reduced walking model: feet, CoM, ZMP and their traces; the camera
+that frames a walk (:func:`frame_walk`).
 
 Poses go through ``Meshcat.SetTransform(path, X_WP, time_in_recording=t)``, so that a run
 recorded with ``meshcat.StartRecording()`` replays with :func:`save_replay`. Meshcat animations
@@ -224,3 +225,75 @@ def save_replay(meshcat: Meshcat, path_html) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(meshcat.StaticHtml(), encoding="utf-8")
     return path
+
+
+# Meshcat's default camera (meshcat's viewer.js): a three.js PerspectiveCamera of 75 degrees
+# vertical field of view; its aspect is the browser window's.
+MESHCAT_FOV_DEG = 75.0
+
+
+def frame_walk(
+    meshcat: Meshcat,
+    path_xy,
+    top: float = 1.6,
+    *,
+    pad: float = 0.3,
+    azimuth: float = 0.35,
+    elevation: float = 0.3,
+    fill: float = 0.8,
+    aspect: float = 4.0 / 3.0,
+    max_length: float = 5.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Point Meshcat's camera at a walk, so that a replay opens with the robot and its path in
+    view (``SetCameraPose``: the static HTML of a recording keeps it).
+
+    ``path_xy``: points (x, y) in world W the walk is expected to pass, the start first and the
+    expected end last (at most ``max_length`` m of path along the start-to-end direction is
+    framed: a longer walk leaves the view, and the robot stays big enough to see). The box
+    framed is the points' extent along that direction and across it, grown by ``pad`` m on
+    every side, from the ground to ``top`` m (the robot's height). The camera looks at the
+    box's centre from the walk's right, ``azimuth`` rad behind the perpendicular and
+    ``elevation`` rad above the horizontal, as close as it can with every corner of the box
+    within ``fill`` of the half-width and half-height of the view (a 75 degree vertical field
+    of view, the window's width ``aspect`` times its height or wider).
+
+    Returns (p_WC, p_WT): the camera's position and its target.
+    """
+    pts = np.asarray(path_xy, dtype=float).reshape(-1, 2)
+    if len(pts) == 0 or not np.all(np.isfinite(pts)):
+        raise ValueError(f"frame_walk: path_xy must hold finite (x, y) points, got {path_xy!r}")
+    if not (np.isfinite(top) and top > 0.0):
+        raise ValueError(f"frame_walk: top must be a positive height, got {top!r}")
+    start = pts[0]
+    span = pts[-1] - start
+    d = span / np.linalg.norm(span) if np.linalg.norm(span) > 0.05 else np.array([1.0, 0.0])
+    n = np.array([-d[1], d[0]])  # the walk's left
+    s = (pts - start) @ d
+    lat = ((pts - start) @ n)[s <= max_length]  # across: the points within the length framed
+    s = np.minimum(s, max_length)
+    s_lo, s_hi = min(s.min(), 0.0) - pad, max(s.max(), 0.0) + pad
+    l_lo, l_hi = min(lat.min(), 0.0) - pad, max(lat.max(), 0.0) + pad
+    centre = start + 0.5 * (s_lo + s_hi) * d + 0.5 * (l_lo + l_hi) * n
+    target = np.array([centre[0], centre[1], 0.5 * top])
+
+    ce, se = np.cos(elevation), np.sin(elevation)
+    d3, n3, z3 = np.array([*d, 0.0]), np.array([*n, 0.0]), np.array([0.0, 0.0, 1.0])
+    u = -ce * np.cos(azimuth) * n3 - ce * np.sin(azimuth) * d3 + se * z3  # target -> camera
+    forward = -u
+    right = np.cross(forward, z3)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_v = fill * np.tan(0.5 * np.radians(MESHCAT_FOV_DEG))
+    tan_h = aspect * tan_v
+    distance = 0.5
+    for a in (s_lo, s_hi):
+        for b in (l_lo, l_hi):
+            for z in (0.0, top):
+                q = start + a * d + b * n
+                q = np.array([q[0], q[1], z]) - target
+                # In view when |q.right| <= tan_h (D - q.u) and |q.up| <= tan_v (D - q.u).
+                distance = max(distance, q @ u + abs(q @ right) / tan_h,
+                               q @ u + abs(q @ up) / tan_v)
+    camera = target + distance * u
+    meshcat.SetCameraPose(camera, target)
+    return camera, target
