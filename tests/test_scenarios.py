@@ -1,8 +1,10 @@
 """The scenarios of the pattern generator issue, through the real Drake diagram and the files
 a run writes (the tests read the files, as any user would)."""
 
+import base64
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -142,6 +144,27 @@ def test_walk_push_is_recovered(runs):
     dv = traj["comd_y"][np.nonzero(push)[0][-1] + 1] - traj["comd_y"][np.nonzero(push)[0][0]]
     impulse = metrics["pushes"][0]["impulse_Ns"][1]
     assert dv > 0.5 * impulse / WalkingParameters().mass
+
+
+def test_a_run_clears_what_an_earlier_run_drew(meshcat, tmp_path):
+    """One Meshcat for several runs: a run starts from an empty scene, so that its replay shows
+    its own robot only (not, say, the reduced robot's feet beside the humanoid)."""
+    from pydrake.geometry import Sphere
+
+    from vbdrake.viz.meshcat_walking import VBDRAKE_PATHS
+
+    stale = [f"{p}/stale" for p in VBDRAKE_PATHS] + ["stale"]  # "stale": /drake/stale
+    for path in stale:
+        meshcat.SetObject(path, Sphere(0.01))
+    run_scenario(load_scenario("walk-forward", ["duration=0.3"]), tmp_path / "run",
+                 meshcat=meshcat, progress=False, plots=False)
+    assert not [p for p in stale if meshcat.HasPath(p)]
+    assert meshcat.HasPath("/walking/left_foot")
+    html = (tmp_path / "run" / "replay.html").read_text()
+    commands = [base64.b64decode(b) for b in
+                re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)]
+    assert any(b"/walking/left_foot" in c for c in commands)
+    assert not any(b"/stale" in c for c in commands)
 
 
 def test_overrides_reach_nested_fields():

@@ -1023,7 +1023,9 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
         if result is not None:
             return result
     if meshcat is not None:
-        meshcat.Delete()
+        from vbdrake.viz.meshcat_walking import clear_scene
+
+        clear_scene(meshcat)  # one Meshcat may serve several runs (vs-compare, a notebook)
         meshcat.DeleteRecording()
     rd = module.build(scenario, meshcat)
     state["started"] = True

@@ -218,6 +218,20 @@ def draw_footstep_plan(
     return paths
 
 
+# The absolute Meshcat paths vbdrake draws under, besides Drake's own ``/drake`` (the
+# MeshcatVisualizer's and ContactVisualizer's): the walking overlay, footstep plans, the rough
+# terrain's landed footsteps, the reconstructed surface.
+VBDRAKE_PATHS = ("/walking", "/footsteps", "/rough", "/reconstruction")
+
+
+def clear_scene(meshcat: Meshcat) -> None:
+    """Delete what an earlier run drew in ``meshcat``: ``/drake`` and :data:`VBDRAKE_PATHS`
+    (``Meshcat.Delete()`` alone leaves paths outside ``/drake``, which a replay would show)."""
+    meshcat.Delete()
+    for path in VBDRAKE_PATHS:
+        meshcat.Delete(path)
+
+
 def save_replay(meshcat: Meshcat, path_html) -> Path:
     """Publish the recorded animation and save the scene with it as one static HTML file."""
     meshcat.PublishRecording()
