@@ -167,6 +167,33 @@ def test_a_run_clears_what_an_earlier_run_drew(meshcat, tmp_path):
     assert not any(b"/stale" in c for c in commands)
 
 
+def test_a_run_draws_its_diagram(tmp_path, monkeypatch):
+    """diagram.dot always; diagram.svg beside it when Graphviz's dot is installed: an SVG
+    document naming the systems (the pattern generator among them). Without dot, no SVG and
+    the run is ok."""
+    import shutil
+    import xml.etree.ElementTree as ET
+
+    scenario = load_scenario("walk-forward", ["duration=0.3"])
+    if shutil.which("dot") is None:
+        pytest.skip("Graphviz's dot is not installed (apt-get install graphviz)")
+    run_scenario(scenario, tmp_path / "svg", progress=False)
+    svg = tmp_path / "svg" / "diagram.svg"
+    root = ET.parse(svg).getroot()
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    texts = {t.text for t in root.iter("{http://www.w3.org/2000/svg}text")}
+    for name in ("pattern_generator", "station", "reference_velocity"):  # the systems
+        assert f"name={name}" in texts, (name, sorted(texts)[:30])
+    assert {"com_state", "zmp_reference"} <= texts  # and their ports
+    assert "pattern_generator" in (tmp_path / "svg" / "diagram.dot").read_text()
+
+    monkeypatch.setattr(shutil, "which", lambda name, *a, **k: None)  # as if without Graphviz
+    metrics = run_scenario(scenario, tmp_path / "nosvg", progress=False, plots=False)
+    assert metrics["status"] == "ok"
+    assert (tmp_path / "nosvg" / "diagram.dot").exists()
+    assert not (tmp_path / "nosvg" / "diagram.svg").exists()
+
+
 def test_overrides_reach_nested_fields():
     s = load_scenario("walk-forward", ["reference_velocity=[0.25,0.05,0.1]", "duration=8",
                                        "walking.foot.width=0.12", "walking.com_height=0.8"])

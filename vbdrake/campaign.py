@@ -11,9 +11,9 @@ overrides, so the same run has the same id in every campaign that contains it.
 
 **The files.** ``DIR/runs/<id>/`` holds the scenario's own output files (``metrics.json``,
 ``trajectory.csv``, ``footsteps.csv``, ``scenario.yaml`` -- the fully resolved scenario --,
-``diagram.dot``; the PNGs with ``--plots``) and ``run.json``: overrides, seed, status (``ok``,
-``failed``, ``timeout``), error, wall time, host and the ``vbdrake run`` command that repeats
-the run. ``DIR/summary.csv`` has one row per run in plan order: the run id, the swept values,
+``diagram.dot``; the PNGs and ``diagram.svg`` with ``--plots``) and ``run.json``: overrides,
+seed, status (``ok``, ``failed``, ``timeout``), error, wall time, host and the ``vbdrake run``
+command that repeats the run. ``DIR/summary.csv`` has one row per run in plan order: the run id, the swept values,
 the seed, every scalar of ``metrics.json`` (nested dicts flattened as ``mpc_solve_ms.median``,
 lists as ``mean_velocity_0``, ``mean_velocity_1``, ...), the status, the error and the run's
 wall time. ``DIR/plot_<metric>.png`` draws each ``--plot-metric`` against each swept value.

@@ -64,7 +64,7 @@ def _cmd_run(args) -> int:
              if (Path(out) / n).exists()]
     if any(Path(out).glob("*.png")):
         names.append("*.png")
-    names += [n for n in ("replay.html", "diagram.dot") if (Path(out) / n).exists()]
+    names += [n for n in ("replay.html", "diagram.dot", "diagram.svg") if (Path(out) / n).exists()]
     print(f"Results in {out}/ ({', '.join(names)})")
     if metrics.get("status") != "ok":
         print(f"vbdrake: the run {metrics.get('status')}", file=sys.stderr)

@@ -3,9 +3,9 @@
 A scenario is a :class:`Scenario` dataclass loaded with ``pydrake.common.yaml``; ``--set``
 overrides reach any field by its dotted path. :func:`run_scenario` builds the diagram, runs
 it in a ``Simulator`` and writes, into one folder: ``metrics.json``, ``trajectory.csv``,
-``footsteps.csv``, plots, ``replay.html`` and ``diagram.dot``. The folder is replaced as a
-whole when the run ends, or not at all, and its metrics.json always has the run's ``status``
-(see :func:`run_scenario`).
+``footsteps.csv``, plots, ``replay.html``, ``diagram.dot`` and ``diagram.svg``. The folder is
+replaced as a whole when the run ends, or not at all, and its metrics.json always has the
+run's ``status`` (see :func:`run_scenario`).
 """
 
 import contextlib
@@ -1007,6 +1007,29 @@ def run_scenario(scenario: Scenario, out_dir, meshcat=None, realtime: bool = Fal
             raise
 
 
+def write_diagram(out: Path, diagram, svg: bool = True) -> None:
+    """``diagram.dot``: the diagram's Graphviz text (``GetGraphvizString(max_depth=2)``: the
+    top-level systems and the stations' insides); with ``svg``, ``diagram.svg`` beside it when
+    Graphviz's ``dot`` is installed (none without it; a ``dot`` that fails warns, and the run
+    goes on without the picture)."""
+    dot = Path(out) / "diagram.dot"
+    dot.write_text(diagram.GetGraphvizString(max_depth=2))
+    exe = shutil.which("dot") if svg else None
+    if exe is None:
+        return
+    import subprocess
+    import warnings
+
+    try:
+        subprocess.run([exe, "-Tsvg", str(dot), "-o", str(dot.with_suffix(".svg"))],
+                       check=True, capture_output=True, text=True, timeout=120)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError) as exc:
+        dot.with_suffix(".svg").unlink(missing_ok=True)
+        detail = getattr(exc, "stderr", None) or exc
+        warnings.warn(f"diagram.svg not written: {exe} failed: {str(detail).strip()[:300]}",
+                      stacklevel=2)
+
+
 def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime=False,
               progress=True, plots=True) -> dict:
     """The run itself, writing into ``out`` (the partial folder); ``state`` tells the caller
@@ -1029,7 +1052,7 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
         meshcat.DeleteRecording()
     rd = module.build(scenario, meshcat)
     state["started"] = True
-    (out / "diagram.dot").write_text(rd.diagram.GetGraphvizString(max_depth=2))
+    write_diagram(out, rd.diagram, svg=plots)  # the SVG a picture as the plots are
     (out / "scenario.yaml").write_text(yaml_dump_typed(scenario))
     simulator = Simulator(rd.diagram)
     context = simulator.get_mutable_context()
