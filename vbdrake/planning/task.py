@@ -68,6 +68,11 @@ class PlannerTask(Component):
         asm.systems["planner_vector_field"] = vf
         asm.systems["plan"] = plan
 
+    def view_path(self, asm):
+        """From the start round the landmark to the goal."""
+        return [list(self.scenario.initial_com), list(self.plan().landmark),
+                list(self.config.goal)]
+
     def columns(self, asm, context):
         from vbdrake.planning.experiment import planner_columns
 

@@ -66,6 +66,11 @@ class Component:
     def outputs(self, asm, out, table, context) -> None:
         """Files written into the run folder."""
 
+    def view_path(self, asm):
+        """Points (x, y) the walk is expected to pass, start first, for the replay's camera,
+        when this component drives the walk (None: the scenario's commanded path)."""
+        return None
+
     def run(self, runner, out, **kw):
         """A component that runs several diagrams (a comparison) returns its merged metrics;
         None: the ordinary run."""
@@ -151,11 +156,12 @@ def build(scenario: Scenario, meshcat=None):
             c.outputs(asm, out_dir, table, context)
 
     robot = comps[0]
+    view = next((p for p in (c.view_path(asm) for c in comps) if p is not None), None)
     return BuiltDiagram(
         asm.diagram, asm.generator, asm.station_system, asm.loggers, extra_columns=columns,
         extra_metrics=metrics, after_run=after_run,
         initialize=lambda root_context: robot.initialize(asm, root_context),
-        systems=asm.systems, assembly=asm,
+        systems=asm.systems, assembly=asm, view_path=view,
         # metrics.json's reference_velocity is the velocity task's (zero without a driver), null
         # when another component (the decoupled servo, the planner) drives the generator
         reference_connected=not any(c.drives_reference and not isinstance(c.config, Velocity)

@@ -272,6 +272,28 @@ class Scenario:
 
         return command_schedule(task)
 
+    def commanded_path(self, dt: float = 0.1):
+        """The CoM path (x, y) the command schedule asks for, every ``dt`` s from the initial CoM
+        and yaw to ``duration``: each command's (vx, vy) in the robot's frame and its yaw rate,
+        integrated. The walk a replay's camera frames (what the robot does may differ: the
+        footsteps' lag, a push, a fall; another task may drive the reference)."""
+        import numpy as np
+
+        sched = self.command_schedule()
+        p = np.array(self.initial_com, float)
+        yaw = float(self.initial_yaw)
+        path = [p.copy()]
+        t = 0.0
+        while t < self.duration - 1e-9:
+            h = min(dt, self.duration - t)
+            v = next(v for ts, v in reversed(sched) if ts <= t + 1e-9)  # sched starts at 0
+            c, s_ = math.cos(yaw + 0.5 * h * v[2]), math.sin(yaw + 0.5 * h * v[2])
+            p = p + h * np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
+            yaw += h * v[2]
+            t += h
+            path.append(p.copy())
+        return np.array(path)
+
     # -- the chapters' configurations, where the scenario has them (views, not copies) -----
     @property
     def planner(self) -> Planner:

@@ -157,6 +157,11 @@ class ServoTask(Component):
         asm.reference = dune
         asm.systems["servo"] = dune
 
+    def view_path(self, asm):
+        """The start, the poster and the goal."""
+        return [list(self.scenario.initial_com), list(target_poster(self.scenario).center[:2]),
+                list(self.config.goal[:2])]
+
     def metrics(self, asm, table, context):
         import math
 
