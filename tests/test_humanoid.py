@@ -323,8 +323,8 @@ def test_pelvis_push_follows_the_schedule():
 
 
 def test_scalar_rotation_helpers_match_their_matrix_forms():
-    from vbdrake.control.wbc import (_quaternion_matrix, _yaw_rotation_error, rotation_error,
-                                     yaw_rotation)
+    from vbdrake.control.wbc import _quaternion_matrix, _yaw_rotation_error, rotation_error
+    from vbdrake.geometry import rot_z
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RotationMatrix
 
@@ -336,7 +336,7 @@ def test_scalar_rotation_helpers_match_their_matrix_forms():
                                    atol=1e-14)
         yaw = rng.uniform(-3.0, 3.0)
         np.testing.assert_allclose(_yaw_rotation_error(yaw, R.tolist()),
-                                   rotation_error(yaw_rotation(yaw), R), atol=1e-12)
+                                   rotation_error(rot_z(yaw), R), atol=1e-12)
 
 
 @pytest.mark.parametrize("a, b", [(0.1, 0.0), (0.0, -0.08), (0.05, 0.05)])

@@ -146,7 +146,8 @@ def test_mean_velocity_limit_bounds_the_displacement_over_each_window():
 
 def test_rotated_features_are_those_of_the_rotated_camera():
     """rotate_features: the features a camera turned about its optical centre sees (exact)."""
-    from vbdrake.servo.model import rot_z, rotate_features
+    from vbdrake.geometry import rot_z
+    from vbdrake.servo.model import rotate_features
 
     R_A, p = camera_pose((0.2, -0.1), 0.05, CAM, H)
     # B: the same centre, pitched 3 deg more and rolled 2 deg.
@@ -284,11 +285,7 @@ def test_stop_terms_see_the_final_stance():
     from vbdrake.locomotion.cart_table import prediction_matrices
     from vbdrake.locomotion.gait import initial_state
     from vbdrake.locomotion.problem import HorizonProblem
-    from vbdrake.servo.model import (
-        FinalStanceRestTerm,
-        VisualFeatureTerm,
-        final_stance_samples,
-    )
+    from vbdrake.servo.model import FinalStanceRestTerm, VisualFeatureTerm, final_stance_samples
 
     p = WalkingParameters()
     N, m = p.horizon, 2

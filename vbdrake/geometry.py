@@ -1,4 +1,7 @@
-"""Planar geometry shared by the chapters: rotations and polygons.
+"""Geometry shared by the chapters: the rotations about z and planar polygons.
+
+The one place for a rotation by a yaw angle: :func:`rot2` (2x2, in the plane) and :func:`rot_z`
+(3x3, about the world's or a body's z axis).
 
 Angles in radians, counter-clockwise; a planar pose is ``(x, y, yaw)``; polygons are ``(k, 2)``
 arrays of vertices.
@@ -13,8 +16,15 @@ from scipy.spatial import ConvexHull
 
 
 def rot2(theta: float) -> np.ndarray:
+    """R(theta), 2x2: a planar vector turned by theta (counter-clockwise)."""
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s], [s, c]])
+
+
+def rot_z(theta: float) -> np.ndarray:
+    """Rz(theta), 3x3: the rotation by theta about z."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

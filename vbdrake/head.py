@@ -11,13 +11,13 @@ with c the CoM position, yaw the trunk's and m the mount offset in the trunk fra
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.geometry import FramePoseVector, GeometryFrame
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
+
+from vbdrake.geometry import rot_z
 
 
 def rigid(X: np.ndarray) -> RigidTransform:
@@ -28,9 +28,8 @@ def rigid(X: np.ndarray) -> RigidTransform:
 def head_pose(com_xyz, yaw: float, mount) -> np.ndarray:
     """X_WH (4x4) for the CoM at ``com_xyz``, the trunk yaw and the mount offset (3,) in the
     trunk frame."""
-    c, s = math.cos(yaw), math.sin(yaw)
     X = np.eye(4)
-    X[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    X[:3, :3] = rot_z(yaw)
     X[:3, 3] = np.asarray(com_xyz, float)[:3] + X[:3, :3] @ np.asarray(mount, float)
     return X
 

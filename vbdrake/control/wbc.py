@@ -35,6 +35,8 @@ import numba as nb
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from vbdrake.geometry import rot_z
+
 INF = 1e20
 W = JacobianWrtVariable.kV
 
@@ -70,25 +72,20 @@ def rotation_error(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
     return w * (angle / sn) if sn > 1e-9 else w
 
 
-def yaw_rotation(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def tilted_rotation(yaw: float, roll: float, pitch: float) -> np.ndarray:
     """R_WS of a sole facing ``yaw`` on ground tilted by ``roll`` (about the sole's x) and
     ``pitch`` (about its y): Rz(yaw) Ry(pitch) Rx(roll)."""
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return yaw_rotation(yaw) @ Ry @ Rx
+    return rot_z(yaw) @ Ry @ Rx
 
 
 _ZERO3 = np.zeros(3)
 
 
 def _yaw_rotation_error(yaw: float, R: np.ndarray) -> tuple:
-    """rotation_error(yaw_rotation(yaw), R) in scalar arithmetic (3 numbers, world); R as
+    """rotation_error(rot_z(yaw), R) in scalar arithmetic (3 numbers, world); R as
     nested sequences, its first three columns read (a 3x4 [R | p] works too)."""
     c, s = math.cos(yaw), math.sin(yaw)
     (r00, r01, r02, *_), (r10, r11, r12, *_), (r20, r21, r22, *_) = R

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from vbdrake.geometry import rot2
 from vbdrake.parameters import FootGeometry
 
 SUPPORT_PHASES = ("left", "right", "double")
@@ -32,8 +33,7 @@ def _planar_pose(pose) -> tuple[float, float, float]:
 
 def sole_polygon(x: float, y: float, yaw: float, foot: FootGeometry) -> np.ndarray:
     """The sole's corners in world, counter-clockwise, shape (4, 2): p_WC = p_WF + R_WF p_FC."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    R_WF = np.array([[c, -s], [s, c]])
+    R_WF = rot2(yaw)
     p_FC = foot.corners()  # (4, 2), ccw in the foot frame; a rotation keeps the order
     return p_FC @ R_WF.T + np.array([x, y])
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from vbdrake import resources
+from vbdrake.geometry import rot_z
 from vbdrake.perception.config import ReconstructionConfig, SceneObject
 
 SCENES_DIR = resources.scenes_dir()
@@ -121,8 +122,7 @@ class SceneBox:
     name: str = "box"
 
     def R_WB(self) -> np.ndarray:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return rot_z(self.yaw)
 
 
 def object_box(o: SceneObject, name: str) -> SceneBox:

@@ -29,13 +29,9 @@ import math
 
 import numpy as np
 
+from vbdrake.geometry import rot2
 from vbdrake.locomotion.problem import HorizonProblem, YawProblem, weight_of
 from vbdrake.locomotion.terms import FootstepVelocityTerm
-
-
-def rot(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s], [s, c]])
 
 
 def field_reference(vf) -> np.ndarray:
@@ -43,7 +39,7 @@ def field_reference(vf) -> np.ndarray:
     ``extras["vector_field"]``; zero when it is absent or its speed is 0."""
     if vf is None or float(vf["speed"]) == 0.0:
         return np.zeros(2)
-    return float(vf["speed"]) * (rot(float(vf["theta0"])) @ np.asarray(vf["unit"], float))
+    return float(vf["speed"]) * (rot2(float(vf["theta0"])) @ np.asarray(vf["unit"], float))
 
 
 class VectorFieldTerm:

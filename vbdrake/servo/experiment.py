@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
+from vbdrake.geometry import rot_z
 from vbdrake.locomotion.systems import WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters
 from vbdrake.scenarios import BuiltDiagram, build_reduced_diagram
@@ -33,7 +34,7 @@ from vbdrake.servo.features import (
     detect_corners,
     features_from_corners,
 )
-from vbdrake.servo.model import camera_pose, project, rot_z, rotate_features
+from vbdrake.servo.model import camera_pose, project, rotate_features
 from vbdrake.servo.systems import FeatureStabilizer, VisualServoPiece, head_camera
 
 RENDERER = "vtk"

@@ -15,14 +15,10 @@ import math
 
 import numpy as np
 
+from vbdrake.geometry import rot_z
 from vbdrake.locomotion.constraints import TightenedZmpSupportConstraint
 from vbdrake.locomotion.problem import residual_term, weight_of
 from vbdrake.parameters import CameraParameters
-
-
-def rot_z(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def mount_offset(cam: CameraParameters) -> np.ndarray:

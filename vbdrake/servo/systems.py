@@ -12,6 +12,7 @@ from pydrake.geometry import FramePoseVector, GeometryFrame
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from vbdrake.geometry import rot_z
 from vbdrake.head import HeadFrame
 from vbdrake.locomotion.constraints import (
     ComVelocityLimit,
@@ -23,16 +24,15 @@ from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
 from vbdrake.servo.model import (
-    camera_in_head,
     FinalStanceRestTerm,
     ImageVisibilityConstraint,
     StandingMarginConstraint,
     VisualFeatureTerm,
+    camera_in_head,
     ibvs_planar_velocity,
     interaction_estimate,
     marker_bearing,
     mount_offset,
-    rot_z,
     rotate_features,
 )
 
