@@ -11,7 +11,6 @@ from vbdrake.locomotion.footholds import (
     FootholdEvaluator,
     FootholdParameters,
     FootholdPlanner,
-    HeightGrid,
     nearest_run,
     safe_runs,
 )
@@ -25,6 +24,7 @@ from vbdrake.locomotion.gait import (
 )
 from vbdrake.locomotion.mpc import HerdtMpc
 from vbdrake.parameters import FootGeometry, WalkingParameters
+from vbdrake.perception.heightmap import HeightGrid
 
 FOOT = FootGeometry()
 

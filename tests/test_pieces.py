@@ -19,11 +19,12 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, LogVectorOutput
 
 import vbdrake
-from vbdrake.locomotion.footholds import FootholdEvaluator, HeightGrid
+from vbdrake.locomotion.footholds import FootholdEvaluator
 from vbdrake.locomotion.pieces import VelocityPiece
 from vbdrake.locomotion.qp import PluggableQp
 from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
+from vbdrake.perception.heightmap import HeightGrid
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
 from vbdrake.servo.model import camera_pose, image_bounds, project

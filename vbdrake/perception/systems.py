@@ -20,6 +20,7 @@ from pydrake.systems.sensors import ImageRgba8U
 from vbdrake.head import HeadFrame
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
+from vbdrake.perception.heightmap import HeightGrid
 
 
 def stereo_head(scene_graph, cfg: ReconstructionConfig, com_height: float) -> HeadFrame:
@@ -169,7 +170,8 @@ class TsdfEstimator(LeafSystem):
     ``raycast_depth`` (ImageDepth32F, z-depth from X_WC) and ``raycast_normals`` ((H, W, 3)
     world, unit) are the surface prediction at the last pose, at the resolution of the finest
     tracking level (``track_level``: 320x240 by default); ``heightmap`` a
-    :class:`HeightMap` of the ground (x, y grid in world, z, NaN unknown).
+    :class:`~vbdrake.perception.heightmap.HeightGrid` of the ground (x, y grid in world, z, NaN
+    unknown).
 
     ``X_WC_odometry`` (optional, 12 like ``X_WC``): the camera pose from the robot's own
     odometry (joint encoders and the kinematics). When connected, ICP starts from the motion
@@ -275,17 +277,10 @@ class TsdfEstimator(LeafSystem):
         out.set_value(heightmap_of(self.pipeline.volume, self._cfg))
 
 
-class HeightMap:
-    """The ground ahead for the footstep controller: z[j, i] at (x[i], y[j]) in world, NaN
-    where unknown."""
-
-    def __init__(self, x, y, z):
-        self.x, self.y, self.z = x, y, z
-
-
-def heightmap_of(volume, cfg: ReconstructionConfig) -> HeightMap:
+def heightmap_of(volume, cfg: ReconstructionConfig) -> HeightGrid:
+    """The ground ahead for the footstep controller, from the TSDF volume."""
     x, y, z = volume.heightmap(cfg.heightmap_cell, cfg.min_fused_weight)
-    return HeightMap(x, y, z)
+    return HeightGrid(x, y, z)
 
 
 class FrameRecorder(LeafSystem):

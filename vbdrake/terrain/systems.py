@@ -16,10 +16,10 @@ from vbdrake.locomotion.footholds import (
     FootholdEvaluator,
     FootholdParameters,
     FootholdPlanner,
-    HeightGrid,
 )
 from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.parameters import WalkingParameters
+from vbdrake.perception.heightmap import HeightGrid
 
 
 class FootholdPiece(Piece):
@@ -34,10 +34,9 @@ class FootholdPiece(Piece):
     reference follows the support foot's ground (``com_reference`` z is ``com_height`` above
     it, ramped over the step after each landing).
 
-    ``height_map``: an object with ``x`` (nx,), ``y`` (ny,), ``z`` (ny, nx) in world, NaN
-    unknown (the TsdfEstimator's ``heightmap``), or None. The ground under the feet and the
-    ``known_ground`` polygons [(polygon (k, 2) ccw, z)] count as known where the map has
-    nothing: the robot stands there. ``height_bias`` (m) is added to every mapped height: a
+    ``height_map``: a :class:`~vbdrake.perception.heightmap.HeightGrid` (the TsdfEstimator's
+    ``heightmap``), or None. The ground under the feet and the ``known_ground`` polygons
+    [(polygon (k, 2) ccw, z)] count as known where the map has nothing: the robot stands there. ``height_bias`` (m) is added to every mapped height: a
     miscalibrated map, to exercise the controller's early-contact compliance (thesis 6.1).
     """
 
@@ -73,7 +72,7 @@ class FootholdPiece(Piece):
         hmap = self._height_map_port.Eval(context)
         if hmap is None:
             return None
-        grid = HeightGrid(hmap.x, hmap.y, np.asarray(hmap.z) + self.height_bias)
+        grid = HeightGrid(hmap.x, hmap.y, hmap.z + self.height_bias)
         sole = np.asarray(self.foot.corners())
         for side, pose in st.feet.items():
             grid = grid.fill_unknown(place(sole, pose), st.heights[side])
