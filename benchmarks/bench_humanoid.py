@@ -136,8 +136,8 @@ def breakdown(duration: float, period: float) -> None:
            "_calc_right", "_calc_swing", "_calc_support_pose", "_calc_footsteps"])
     daqp_solve = cw.daqp.solve
     cw.daqp = type("daqp_timed", (), {"solve": staticmethod(wrap("daqp.solve", daqp_solve))})
-    kernel = cw._equality_qp
-    cw._equality_qp = wrap("WholeBodyQp kernel (cost, equality-constrained solve)", kernel)
+    kernel = cw.equality_qp
+    cw.equality_qp = wrap("WholeBodyQp kernel (cost, equality-constrained solve)", kernel)
     # The torques the plant applied, to replay them: the plant's step at t_k reads the
     # actuation held before the controller's update at t_k.
     applied = []
@@ -159,7 +159,7 @@ def breakdown(duration: float, period: float) -> None:
         for cls, n, fn in saved:
             setattr(cls, n, fn)
         cw.daqp = __import__("daqp")
-        cw._equality_qp = kernel
+        cw.equality_qp = kernel
     wall, n_ms = m["wall_s"], m["sim_time_s"] * 1e3
 
     # The plant step alone on the same torques.

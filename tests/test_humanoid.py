@@ -323,7 +323,7 @@ def test_pelvis_push_follows_the_schedule():
 
 
 def test_scalar_rotation_helpers_match_their_matrix_forms():
-    from vbdrake.control.wbc import _quaternion_matrix, _yaw_rotation_error, rotation_error
+    from vbdrake.control.wbc import quaternion_matrix, rotation_error, yaw_rotation_error
     from vbdrake.geometry import rot_z
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RotationMatrix
@@ -331,11 +331,11 @@ def test_scalar_rotation_helpers_match_their_matrix_forms():
     rng = np.random.default_rng(4)
     for _ in range(50):
         quat = rng.normal(size=4) * rng.uniform(0.5, 2.0)  # not unit: normalized as Drake does
-        R = np.array(_quaternion_matrix(*quat))
+        R = np.array(quaternion_matrix(*quat))
         np.testing.assert_allclose(R, RotationMatrix(Quaternion(quat / np.linalg.norm(quat))).matrix(),
                                    atol=1e-14)
         yaw = rng.uniform(-3.0, 3.0)
-        np.testing.assert_allclose(_yaw_rotation_error(yaw, R.tolist()),
+        np.testing.assert_allclose(yaw_rotation_error(yaw, R.tolist()),
                                    rotation_error(rot_z(yaw), R), atol=1e-12)
 
 

@@ -76,10 +76,10 @@ def test_vs_compare_coupled_converges_in_fewer_steps_than_decoupled(tmp_path):
         assert t["support"][-1] == "double" and saved[scheme]["final_speed_mps"] < 0.02
     assert m["coupled"]["scenario"].endswith("coupled")
     # Fig. 4.9: both velocity profiles and feature errors, from the two runs' files
-    from vbdrake.viz.plots import _read_csv, feature_error_norm, plot_servo_comparison
+    from vbdrake.viz.plots import feature_error_norm, plot_servo_comparison, read_csv
 
     for scheme in ("coupled", "decoupled"):
-        err = feature_error_norm(_read_csv(tmp_path / scheme / "features.csv"))
+        err = feature_error_norm(read_csv(tmp_path / scheme / "features.csv"))
         assert err[-1] == pytest.approx(saved[scheme]["final_feature_error"], abs=1e-5)
     png = plot_servo_comparison({s: tmp_path / s for s in ("coupled", "decoupled")},
                                 tmp_path / "compare.png", threshold=0.02)

@@ -234,8 +234,8 @@ def test_icp_sums_are_the_normal_equations_of_the_projective_pairs():
     V_C = np.ascontiguousarray(src[0][0][known].T)
     N_C = np.ascontiguousarray(src[0][1][known].T)
     max_d, max_a = 0.1, math.radians(20)
-    M, count = icp._associate_accumulate(V_C, N_C, X_WC, np.linalg.inv(X_WM), intr.fx, intr.fy,
-                                         intr.cx, intr.cy, mV, mN, max_d ** 2, math.cos(max_a))
+    M, count = icp.associate_accumulate(V_C, N_C, X_WC, np.linalg.inv(X_WM), intr.fx, intr.fy,
+                                        intr.cx, intr.cy, mV, mN, max_d ** 2, math.cos(max_a))
     # The pairs: p_W = X_WC V_C projected into the model camera, its nearest pixel's q, n.
     p = X_WC[:3, :3] @ V_C + X_WC[:3, 3:]
     n_W = X_WC[:3, :3] @ N_C

@@ -234,7 +234,7 @@ def _key_part(dotted: str, part: str) -> tuple[str, list[int]]:
     return m.group(1), indices
 
 
-def _check_path(schema, dotted: str) -> None:
+def check_path(schema, dotted: str) -> None:
     """Raise ValueError if ``dotted`` names no field of the scenario schema (or indexes a field
     that is not a list)."""
     node = schema
@@ -272,7 +272,7 @@ def _default_data(schema, name: str):
 
 
 def _set_path(data: dict, dotted: str, value, schema=None) -> None:
-    """Set ``dotted`` (checked by :func:`_check_path`) to ``value`` in the scenario's YAML data;
+    """Set ``dotted`` (checked by :func:`check_path`) to ``value`` in the scenario's YAML data;
     a field the data leaves out starts from its default. Raises ValueError for an index out of
     range (naming the list and its length)."""
     schema = schema or Scenario
@@ -362,7 +362,7 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
                          f"(key: value lines), but a {type(data).__name__}")
     for text in overrides:
         key, value = parse_override(text)
-        _check_path(Scenario, key)
+        check_path(Scenario, key)
         _set_path(data, key, value)
         try:  # type-check each override as it comes, so that an error names its key
             yaml_load_typed(schema=Scenario, data=yaml_dump(data))

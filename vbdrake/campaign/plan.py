@@ -161,7 +161,7 @@ def plan_campaign(scenario: str, seeds: int = 1, grids: Sequence[str] = (),
     axes = []
     for text in grids:
         key, values = parse_grid(text)
-        scenarios._check_path(scenarios.Scenario, key)
+        scenarios.check_path(scenarios.Scenario, key)
         if key == "seed":
             raise ValueError("the seeds come from --seeds N, not from a grid over seed")
         if key in [k for k, _ in axes]:

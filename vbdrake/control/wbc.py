@@ -14,7 +14,7 @@ acceleration (the pattern generator's reference plus PD), pelvis orientation (th
 trunk yaw, level), swing-foot pose, posture regularization.
 
 Solving: the forces enter only the floating-base rows, their small regularization and the
-inequalities, so a compiled kernel (:func:`_equality_qp`) eliminates them exactly and solves
+inequalities, so a compiled kernel (:func:`equality_qp`) eliminates them exactly and solves
 the equality-constrained problem; when its point satisfies every inequality it is the QP's
 solution. Otherwise (an inequality binds: about one walk tick in eight) DAQP solves the whole
 QP on dense matrices refilled in place (:class:`_Pattern`).
@@ -84,7 +84,7 @@ def tilted_rotation(yaw: float, roll: float, pitch: float) -> np.ndarray:
 _ZERO3 = np.zeros(3)
 
 
-def _yaw_rotation_error(yaw: float, R: np.ndarray) -> tuple:
+def yaw_rotation_error(yaw: float, R: np.ndarray) -> tuple:
     """rotation_error(rot_z(yaw), R) in scalar arithmetic (3 numbers, world); R as
     nested sequences, its first three columns read (a 3x4 [R | p] works too)."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -175,9 +175,9 @@ def _cho_solve(L, n, b):  # pragma: no cover (compiled)
 
 
 @nb.njit(cache=True)
-def _equality_qp(M, h, Jc, Jst, bst, Jt, wt, bt, D, q, v, act_q, act_rows, q0_act, u_rows,
-                 w_post, post_kp, post_kd, w_force, fz_min, fz_max, mu, tau_max, Hvv, fv, x,
-                 tau_a):  # pragma: no cover (compiled)
+def equality_qp(M, h, Jc, Jst, bst, Jt, wt, bt, D, q, v, act_q, act_rows, q0_act, u_rows,
+                w_post, post_kp, post_kd, w_force, fz_min, fz_max, mu, tau_max, Hvv, fv, x,
+                tau_a):  # pragma: no cover (compiled)
     """The QP's cost (Hvv, fv over v_dot) and its equality-constrained solution.
 
     Cost: sum_i wt_i (Jt_i v_dot - bt_i)^2 / 2 + diag(D) + the posture's linear term, and
@@ -315,7 +315,7 @@ class _Pattern:
     relaxed problem changes nothing), else the whole QP is solved.
 
     ``A`` and the bounds are filled only when DAQP runs: most ticks are solved by
-    :func:`_equality_qp` (no inequality binds), from ``Jc``, ``Jst`` and ``bst``.
+    :func:`equality_qp` (no inequality binds), from ``Jc``, ``Jst`` and ``bst``.
     """
 
     def __init__(self, qp: "WholeBodyQp", stance: tuple):
@@ -385,7 +385,7 @@ def _index(rows: np.ndarray):
     return rows
 
 
-def _quaternion_matrix(w: float, x: float, y: float, z: float) -> tuple:
+def quaternion_matrix(w: float, x: float, y: float, z: float) -> tuple:
     """Rows of the rotation matrix of a (not necessarily unit) quaternion, as Drake's."""
     s = 2.0 / (w * w + x * x + y * y + z * z)
     return ((1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)),
@@ -486,7 +486,7 @@ class WholeBodyQp:
             J, b = self._spatial(self.pelvis)
             E = np.zeros((3, self.nv))
             E[:, self.base_v:self.base_v + 3] = np.eye(3)
-            R = np.array(_quaternion_matrix(*q[self.base_q:self.base_q + 4]))
+            R = np.array(quaternion_matrix(*q[self.base_q:self.base_q + 4]))
             R_drake = self.pelvis.CalcPoseInWorld(ctx).rotation().matrix()
             self.pelvis_is_base = bool(np.max(np.abs(J[:3] - E)) < 1e-12
                                        and np.max(np.abs(b[:3])) < 1e-12
@@ -561,7 +561,7 @@ class WholeBodyQp:
                      - Cv[tr.start + i] / self.mass)
         if self.pelvis_is_base:
             b0 = self.base_q
-            Rp = _quaternion_matrix(*q[b0:b0 + 4].tolist())
+            Rp = quaternion_matrix(*q[b0:b0 + 4].tolist())
             w_cur, bp = v[self.base_v:self.base_v + 3], _ZERO3
         else:
             Rp = self.pelvis.CalcPoseInWorld(ctx).rotation().matrix().tolist()
@@ -569,7 +569,7 @@ class WholeBodyQp:
             Jt[3:6] = Jp[:3]
             w_cur, bp = Jp[:3] @ v, bp6[:3]
         yaw = ref.pelvis_yaw
-        e = _yaw_rotation_error(float(yaw[0]), Rp)
+        e = yaw_rotation_error(float(yaw[0]), Rp)
         bt[3] = g.pelvis_kp * e[0] - g.pelvis_kd * w_cur[0] - bp[0]
         bt[4] = g.pelvis_kp * e[1] - g.pelvis_kd * w_cur[1] - bp[1]
         bt[5] = yaw[2] + g.pelvis_kp * e[2] + g.pelvis_kd * (yaw[1] - w_cur[2]) - bp[2]
@@ -584,7 +584,7 @@ class WholeBodyQp:
             if tilt is not None and (tilt[0] != 0.0 or tilt[1] != 0.0):
                 e = rotation_error(tilted_rotation(float(pos[3]), *tilt), np.array(X)[:, :3])
             else:
-                e = _yaw_rotation_error(float(pos[3]), X)
+                e = yaw_rotation_error(float(pos[3]), X)
             kp, kd = g.foot_kp, g.foot_kd
             bt[r] = kp * e[0] - kd * Vf[0] - b6[0]
             bt[r + 1] = kp * e[1] - kd * Vf[1] - b6[1]
@@ -594,11 +594,11 @@ class WholeBodyQp:
                                  - b6[3 + i])
             r += 6
         ts = time.perf_counter()
-        fast = _equality_qp(M, h, P.Jc, P.Jst, P.bst, Jt, P.wt, bt, P.D, q, v, self.act_q,
-                            self.act_rows, self.q0_act, self.unact_rows, float(g.w_posture),
-                            float(g.posture_kp), float(g.posture_kd), float(g.w_force),
-                            float(g.fz_min_stance), float(g.fz_max), float(g.friction),
-                            self.tau_max, P.Hvv, P.fv, P.x, P.tau_a)
+        fast = equality_qp(M, h, P.Jc, P.Jst, P.bst, Jt, P.wt, bt, P.D, q, v, self.act_q,
+                           self.act_rows, self.q0_act, self.unact_rows, float(g.w_posture),
+                           float(g.posture_kp), float(g.posture_kd), float(g.w_force),
+                           float(g.fz_min_stance), float(g.fz_max), float(g.friction),
+                           self.tau_max, P.Hvv, P.fv, P.x, P.tau_a)
         if fast:
             self.fast_solves += 1
             x, tau_a, exitflag = P.x.copy(), P.tau_a.copy(), 1

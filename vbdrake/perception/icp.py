@@ -136,8 +136,8 @@ def _known_points(V, N):
 
 
 @nb.njit(cache=True, nogil=True)
-def _associate_accumulate(V_C, N_C, X_WC, X_MW, fx, fy, cx, cy, model_V, model_N,
-                          max_distance2, min_cos):
+def associate_accumulate(V_C, N_C, X_WC, X_MW, fx, fy, cx, cy, model_V, model_N,
+                         max_distance2, min_cos):
     """:func:`associate` and the sums of :func:`point_to_plane_system` in one pass, without
     forming the pairs: per class of the pairs' normals (the axis of their largest component,
     for :func:`normal_space_weights`), the 7x7 sum of v v^T with v = [J_i, r_i] (its 6x6
@@ -278,8 +278,8 @@ def icp_frame_to_model(source: list[tuple[np.ndarray, np.ndarray]],
         k = intrinsics[li]
         n_pairs = 0
         for _ in range(iters):
-            M, count = _associate_accumulate(V_C, N_C, X, X_MW, k.fx, k.fy, k.cx, k.cy, mV, mN,
-                                             max_distance ** 2, math.cos(max_angle))
+            M, count = associate_accumulate(V_C, N_C, X, X_MW, k.fx, k.fy, k.cx, k.cy, mV, mN,
+                                            max_distance ** 2, math.cos(max_angle))
             n_pairs = int(count.sum())
             if n_pairs < min_pairs:
                 return IcpResult(X_WC_init, False, f"too few correspondences ({n_pairs}) at "

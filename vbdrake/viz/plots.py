@@ -45,7 +45,7 @@ Table = dict[str, np.ndarray]
 # ----------------------------------------------------------------------------- CSV readers
 
 
-def _read_csv(path) -> Table:
+def read_csv(path) -> Table:
     """Columns of a CSV file with a header: float arrays, or str arrays for text columns.
 
     Empty cells and ``nan`` read as NaN in numeric columns.
@@ -75,7 +75,7 @@ def _read_csv(path) -> Table:
 
 def read_trajectory(path) -> Table:
     """``trajectory.csv`` as a dict of column arrays; ``support`` stays an array of str."""
-    traj = _read_csv(path)
+    traj = read_csv(path)
     missing = [c for c in ("t", "com_x", "com_y", "zmp_x", "zmp_y", "support") if c not in traj]
     if missing:
         raise ValueError(f"{path}: trajectory is missing columns {missing}")
@@ -85,7 +85,7 @@ def read_trajectory(path) -> Table:
 
 def read_footsteps(path) -> Table:
     """``footsteps.csv`` as a dict of column arrays; ``side`` is str, an empty t_lift is NaN."""
-    steps = _read_csv(path)
+    steps = read_csv(path)
     missing = [c for c in ("side", "x", "y", "yaw", "t_land") if c not in steps]
     if missing:
         raise ValueError(f"{path}: footsteps are missing columns {missing}")
@@ -336,7 +336,7 @@ def plot_features(features_csv, path_png, cam=None, title: str = "Visual feature
     from vbdrake.parameters import CameraParameters
 
     cam = cam or CameraParameters()
-    data = _read_csv(features_csv)
+    data = read_csv(features_csv)
     t = data["t"]
     vis = data["visible"] > 0.5
     f, cx, cy = cam.focal, 0.5 * cam.width, 0.5 * cam.height
@@ -384,7 +384,7 @@ def plot_servo_comparison(runs: Mapping, path_png, threshold: float | None = Non
     for k, (label, folder) in enumerate(runs.items()):
         folder = Path(folder)
         traj = read_trajectory(folder / "trajectory.csv")
-        feat = _read_csv(folder / "features.csv")
+        feat = read_csv(folder / "features.csv")
         ls = styles[k % len(styles)]
         ax1.plot(traj["t"], traj["comd_x"], color="tab:blue", ls=ls, lw=1.2, label=f"{label} vx")
         ax1.plot(traj["t"], traj["comd_y"], color="tab:red", ls=ls, lw=1.2, label=f"{label} vy")
