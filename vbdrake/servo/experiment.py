@@ -25,13 +25,14 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
+from vbdrake.geometry import rot_z
 from vbdrake.parameters import CameraParameters
 from vbdrake.servo.features import (
     add_poster,
     detect_corners,
     features_from_corners,
 )
-from vbdrake.servo.model import camera_pose, project, rot_z, rotate_features
+from vbdrake.servo.model import camera_pose, project, rotate_features
 
 RENDERER = "vtk"
 
