@@ -637,3 +637,24 @@ def test_holonomic_correction_over_twenty_seeds(tmp_path_factory):
     print(f"in-place rotations over seeds 1-20, 90 s: noise {noise} (sum {sum(noise)}), "
           f"holonomic {holo} (sum {sum(holo)})")
     assert sum(holo) < sum(noise)
+
+
+def test_planner_walks_the_humanoid_with_the_landmark_in_view(tmp_path):
+    """The planner task composes with the humanoid robot (one build: the humanoid station,
+    the generator with the vector-field piece): 4 s of planner-humanoid, the robot walking
+    towards the goal with the landmark inside phi_max."""
+    m = run_scenario(load_scenario("planner-humanoid", ["duration=4"]), tmp_path / "ph",
+                     progress=False, plots=False)
+    assert m["status"] == "ok" and not m["fell"] and m["wbc_failures"] == 0
+    assert m["max_abs_bearing_rad"] < m["phi_max_rad"]
+    start = np.array(START)
+    assert np.hypot(*(np.array(m["final_com"]) - GOAL)) < np.hypot(*(start - GOAL)) - 0.2
+
+
+@pytest.mark.slow
+def test_planner_humanoid_reaches_the_goal_with_the_landmark_in_view(tmp_path):
+    m = run_scenario(load_scenario("planner-humanoid"), tmp_path / "ph", progress=False,
+                     plots=False)
+    assert m["status"] == "ok" and not m["fell"]
+    assert m["final_position_error_m"] <= 0.10
+    assert m["max_abs_bearing_rad"] < m["phi_max_rad"]

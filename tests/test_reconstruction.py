@@ -61,7 +61,7 @@ def test_run_writes_the_issue_outputs(runs, key):
               "walk_xy.png", "trajectory.csv"):
         assert (d / f).stat().st_size > 1000, f
     dot = (d / "diagram.dot").read_text()
-    for system in ("stereo_depth", "tsdf_estimator", "left_camera", "right_camera", "stereo_head"):
+    for system in ("stereo_depth", "tsdf_estimator", "left_camera", "right_camera", "head"):
         assert system in dot
     assert m["frames"] >= 114 and m["camera_travel_m"] > 1.9  # a frame every 0.1 s over the 2 m walk
 
@@ -89,7 +89,7 @@ def test_noisy_images_accuracy_with_icp_poses(runs, key):
 
 def test_stair_steps_in_the_heightmap(runs):
     sc = load_scenario("reconstruct-stairs")
-    s = sc.reconstruction.stairs
+    s = sc.scene.stairs
     for noisy in (False, True):
         hm = np.load(runs["stairs", noisy] / "heightmap.npz")
         x, y, z = hm["x"], hm["y"], hm["z"]
@@ -105,40 +105,32 @@ def test_stair_steps_in_the_heightmap(runs):
 
 def test_drake_depth_is_the_analytic_scene():
     """The cameras' geometry (pixel centres at i + 0.5, REFERENCE.md section 4): Drake's
-    rendered depth equals the ray-box oracle that the unit tests use."""
-    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, SceneGraph
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
+    rendered depth, from the reduced station's stereo pair on its head frame, equals the
+    ray-box oracle that the unit tests use."""
     from vbdrake.perception.experiment import intrinsics_of
-    from vbdrake.perception.systems import add_stereo_cameras, image_array, stereo_head
+    from vbdrake.perception.systems import image_array
+    from vbdrake.scenario.build import build
 
-    cfg = load_scenario("reconstruct-stairs").reconstruction
-    b = DiagramBuilder()
-    sg = b.AddSystem(SceneGraph())
-    sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-    scenes.add_scene(sg, cfg)
-    head = b.AddSystem(stereo_head(sg, cfg, 0.814))
-    b.Connect(head.GetOutputPort("geometry_pose"), sg.get_source_pose_port(head.source_id))
-    com = b.AddSystem(ConstantVectorSource([0.6, 0.05, 0.814, 0, 0, 0, 0, 0, 0]))
-    yaw = b.AddSystem(ConstantVectorSource([0.1, 0, 0]))
-    b.Connect(com.get_output_port(), head.GetInputPort("com_state"))
-    b.Connect(yaw.get_output_port(), head.GetInputPort("trunk_yaw"))
-    left, right = add_stereo_cameras(b, sg, head, cfg)
-    diagram = b.Build()
-    ctx = diagram.CreateDefaultContext()
-    z = image_array(left.depth_image_32F_output_port().Eval(left.GetMyContextFromRoot(ctx)))
+    sc = load_scenario("reconstruct-stairs")
+    cfg = sc.reconstruction
+    built = build(sc)
+    ctx = built.diagram.CreateDefaultContext()
+    station = built.assembly.station
+    st_ctx = built.plant.GetMyContextFromRoot(ctx)
+    station.plant.set_com_position(station.plant.GetMyContextFromRoot(ctx), (0.6, 0.05))
+    z = image_array(built.plant.GetOutputPort("left_camera_depth").Eval(st_ctx))
     X = np.eye(4)
-    X[:3, :4] = head.GetOutputPort("X_WC_left").Eval(head.GetMyContextFromRoot(ctx)).reshape(3, 4)
-    oracle = scenes.render_depth(scenes.scene_boxes(cfg), intrinsics_of(cfg), X)
+    X[:3, :4] = built.plant.GetOutputPort("X_WC_left_camera").Eval(st_ctx).reshape(3, 4)
+    assert X[0, 3] > 0.6  # the head moved with the CoM
+    oracle = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), X)
     near = np.isfinite(oracle) & (oracle < 4.0)
     assert near.mean() > 0.5
     assert np.median(np.abs(z[near] - oracle[near])) < 1e-4
     # The right camera is the left one moved B along the image x axis (rectified).
     Xr = X.copy()
     Xr[:3, 3] += cfg.baseline * X[:3, 0]
-    zr = image_array(right.depth_image_32F_output_port().Eval(right.GetMyContextFromRoot(ctx)))
-    oracle_r = scenes.render_depth(scenes.scene_boxes(cfg), intrinsics_of(cfg), Xr)
+    zr = image_array(built.plant.GetOutputPort("right_camera_depth").Eval(st_ctx))
+    oracle_r = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), Xr)
     near = np.isfinite(oracle_r) & (oracle_r < 4.0)
     assert np.median(np.abs(zr[near] - oracle_r[near])) < 1e-4
 

@@ -35,7 +35,7 @@ def read(d):
 
 def test_rough_obstacle_is_crossed_on_the_board_without_a_stub(runs):
     m, landings, t = read(runs["rough-obstacle"])
-    board = load_scenario("rough-obstacle").reconstruction.objects[0]
+    board = load_scenario("rough-obstacle").scene.objects[0]
     back = board.position[0] - board.size[0] / 2
     front = board.position[0] + board.size[0] / 2
     assert not m["fell"] and m["wbc_failures"] == 0 and m["qp_failures"] == 0
@@ -56,7 +56,7 @@ def test_rough_obstacle_is_crossed_on_the_board_without_a_stub(runs):
 def test_rough_stairs_are_climbed_tread_by_tread(runs):
     m, landings, t = read(runs["rough-stairs"])
     sc = load_scenario("rough-stairs")
-    stairs = sc.reconstruction.stairs
+    stairs = sc.scene.stairs
     assert not m["fell"] and m["wbc_failures"] == 0 and m["qp_failures"] == 0
     assert m["toe_stubs"] == 0
     assert max(abs(s["z_planned"] - s["z_true"]) for s in landings) <= 0.01
@@ -101,7 +101,7 @@ def test_without_perception_the_robot_stubs_its_toe_on_the_board_and_falls(runs)
     """rough-unknown: the same board, the generator walking as on flat ground (a constant
     5 cm swing, every landing planned at z = 0). What perception buys."""
     m, landings, t = read(runs["rough-unknown"])
-    board = load_scenario("rough-unknown").reconstruction.objects[0]
+    board = load_scenario("rough-unknown").scene.objects[0]
     back = board.position[0] - board.size[0] / 2
     assert m["toe_stubs"] >= 1  # it stubs ...
     first = m["toe_stub_events"][0]

@@ -108,7 +108,7 @@ def test_an_interrupt_leaves_the_previous_folder_and_names_the_partial(tmp_path,
 def test_a_build_that_raises(tmp_path, monkeypatch, capsys, error, code):
     """A ValueError while building (a kind refusing its configuration) is bad input: nothing
     lands, the previous folder stays. Any other exception lands the folder with status error."""
-    import vbdrake.scenarios as sc
+    import vbdrake.scenario.build as sc
 
     out = tmp_path / "run"
     run_scenario(load_scenario("walk-forward", ["duration=0.3"]), out, progress=False,

@@ -197,7 +197,7 @@ def test_a_run_draws_its_diagram(tmp_path, monkeypatch):
 def test_overrides_reach_nested_fields():
     s = load_scenario("walk-forward", ["reference_velocity=[0.25,0.05,0.1]", "duration=8",
                                        "walking.foot.width=0.12", "walking.com_height=0.8"])
-    assert s.reference_velocity == [0.25, 0.05, 0.1]
+    assert s.tasks[0].reference_velocity == [0.25, 0.05, 0.1]  # the flat key reaches the task
     assert s.duration == 8.0 and s.walking.foot.width == 0.12 and s.walking.com_height == 0.8
 
 

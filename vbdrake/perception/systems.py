@@ -17,44 +17,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from vbdrake.head import HeadFrame
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.perception.heightmap import HeightGrid
-
-
-def stereo_head(scene_graph, cfg: ReconstructionConfig, com_height: float) -> HeadFrame:
-    """The stereo head on the walking cart-table robot (:class:`~vbdrake.head.HeadFrame`
-    with :func:`vbdrake.perception.stereo.head_mount`): the left and right cameras at
-    :func:`vbdrake.perception.stereo.X_HC`, their true poses on ``X_WC_left`` / ``X_WC_right``."""
-    return HeadFrame(scene_graph, st.head_mount(cfg, com_height),
-                     {side: st.X_HC(cfg, side) for side in ("left", "right")}, name="stereo_head")
-
-
-def add_stereo_cameras(builder, scene_graph, head: HeadFrame, cfg: ReconstructionConfig,
-                       renderer: str = "vtk"):
-    """Two RgbdSensors on the head frame, B apart along the image x axis, same orientation
-    (rectified by construction). Returns (left, right)."""
-    from pydrake.geometry import (
-        ClippingRange,
-        ColorRenderCamera,
-        DepthRange,
-        DepthRenderCamera,
-        RenderCameraCore,
-    )
-    from pydrake.systems.sensors import RgbdSensor
-
-    intr = st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
-    core = RenderCameraCore(renderer, intr.camera_info(), ClippingRange(0.05, 30.0), RigidTransform())
-    color = ColorRenderCamera(core, False)
-    depth = DepthRenderCamera(core, DepthRange(0.06, 29.0))
-    sensors = []
-    for side in ("left", "right"):
-        s = builder.AddNamedSystem(f"{side}_camera", RgbdSensor(
-            head.frame_id, head.X_HC(side), color, depth))
-        builder.Connect(scene_graph.get_query_output_port(), s.query_object_input_port())
-        sensors.append(s)
-    return sensors[0], sensors[1]
 
 
 def image_array(image) -> np.ndarray:
