@@ -71,7 +71,7 @@ def test_rough_stairs_are_climbed_tread_by_tread(runs):
     assert t["com_z"][-1] == pytest.approx(t["com_ref_z"][-1], abs=0.02)
     # The reconstructed map holds each tread's height to within 1 cm.
     hm = np.load(runs["rough-stairs"] / "heightmap.npz")
-    boxes = scenes.scene_boxes(sc.reconstruction)
+    boxes = scenes.scene_boxes(sc.scene)
     for b in boxes[:stairs.count]:
         i = np.argmin(np.abs(hm["x"] - b.center[0]))
         j = np.argmin(np.abs(hm["y"] - 0.0))
