@@ -1,0 +1,339 @@
+"""The robot's pose from the landmark's marker (vbdrake.mission.localizer): the PnP pose
+against the closed form (the true corners projected from a known pose), its error statistics
+under corner noise, the filter against the recursive mean and its outlier gate, and the
+LeafSystem in a small diagram fed by synthetic features."""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from vbdrake.mission.localizer import (
+    FilterState,
+    LandmarkLocalizer,
+    LocalizerConfig,
+    MarkerPose,
+    PoseEstimate,
+    PoseFilter,
+    marker_corners_W,
+    marker_frame,
+    robot_pose_from_marker,
+)
+from vbdrake.parameters import CameraParameters, WalkingParameters
+from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.model import camera_pose, image_bounds, marker_bearing, project
+
+CAM = CameraParameters()
+H = WalkingParameters().com_height
+POSTER = PosterConfig()  # at (4, 0.5, 0.3), facing -x
+PX = 1.0 / CAM.focal  # one pixel in normalized coordinates
+
+
+def pose_facing(poster, distance, lateral=0.0, yaw_off=0.0):
+    """(x, y, yaw): ``distance`` m in front of the poster along its normal, ``lateral`` m to
+    the side, yawed ``yaw_off`` off the line of sight to it."""
+    c = np.asarray(poster.center[:2], float)
+    n = np.array([math.cos(poster.yaw), math.sin(poster.yaw)])
+    p = c + distance * n + lateral * np.array([-n[1], n[0]])
+    return np.array([p[0], p[1], math.atan2(c[1] - p[1], c[0] - p[0]) + yaw_off])
+
+
+def corners_seen(pose, poster=POSTER, com_height=H, cam=CAM):
+    """The marker's corners (4, 2) as the camera of the robot at ``pose`` sees them."""
+    s, Z = project(poster.marker_corners_W(), *camera_pose(pose[:2], pose[2], cam, com_height))
+    assert np.all(Z > 0)
+    x0, x1, y0, y1 = image_bounds(cam, 0.0)
+    assert np.all((s[:, 0] > x0) & (s[:, 0] < x1) & (s[:, 1] > y0) & (s[:, 1] < y1))
+    return s
+
+
+def pose_error(estimate, truth):
+    e = np.asarray(estimate, float) - truth
+    e[2] = math.remainder(e[2], 2 * math.pi)
+    return e
+
+
+def test_marker_frame_places_the_detectors_corners():
+    for poster in (POSTER, PosterConfig(center=[-1.0, 2.0, 0.9], yaw=-0.7, size=0.5)):
+        R_WT, p_WT = marker_frame(poster)
+        np.testing.assert_allclose(R_WT.T @ R_WT, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R_WT) == pytest.approx(1.0)
+        np.testing.assert_allclose(R_WT[:, 2], [math.cos(poster.yaw), math.sin(poster.yaw), 0.0],
+                                   atol=1e-12)  # z: the outward normal
+        np.testing.assert_allclose(marker_corners_W(poster), poster.marker_corners_W(),
+                                   atol=1e-12)
+
+
+POSES = [(POSTER, pose_facing(POSTER, d, lat, yo))
+         for d, lat, yo in ((1.5, 0.0, 0.0), (2.0, 0.8, 0.2), (3.0, -0.6, -0.25), (4.0, 0.3, 0.1))]
+POSES.append((PosterConfig(center=[-1.0, 2.0, 0.5], yaw=-0.7, size=0.5),
+              pose_facing(PosterConfig(center=[-1.0, 2.0, 0.5], yaw=-0.7), 2.5, 0.4, -0.1)))
+
+
+@pytest.mark.parametrize("refine", [True, False])
+@pytest.mark.parametrize("poster, pose", POSES)
+def test_pose_from_the_exact_corners_is_the_true_pose(poster, pose, refine):
+    """The true corners projected from a known pose give the pose back (1e-6 m, 1e-6 rad):
+    through PnP alone and through the planar refinement; the PnP camera sits on the planar
+    model (no tilt, the CoM height) and the yaw agrees with servo.model.marker_bearing."""
+    s = corners_seen(pose, poster)
+    m = robot_pose_from_marker(s, poster.marker_size, poster, CAM, H, refine=refine)
+    assert isinstance(m, MarkerPose)
+    e = pose_error(m.pose, pose)
+    assert np.all(np.abs(e) < 1e-6), e
+    assert np.all(np.abs(pose_error(m.pnp_pose, pose)) < 1e-6)
+    assert m.tilt < 1e-6 and abs(m.height_error) < 1e-6 and m.residual_px < 1e-6
+    psi = marker_bearing(s, poster.marker_size, CAM)  # the normal's yaw in the trunk frame
+    assert math.remainder(poster.yaw - psi - pose[2], 2 * math.pi) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_pnp_check_shows_a_camera_off_the_model():
+    """Corners seen by a camera 5 cm higher than the model's: PnP's camera is 5 cm above
+    the model's (height_error), the planar fit leaves a residual."""
+    pose = pose_facing(POSTER, 2.5, 0.3, 0.1)
+    s = corners_seen(pose, com_height=H + 0.05)
+    m = robot_pose_from_marker(s, POSTER.marker_size, POSTER, CAM, H)
+    assert m.height_error == pytest.approx(0.05, abs=1e-6)
+    assert m.tilt < 1e-6
+    assert m.residual_px > 0.1
+
+
+# Measured (500 draws of 0.2 px corner noise per pose, rms along / across the line of sight,
+# yaw; refined planar model | PnP alone):
+#   1.5 m: 0.06 / 0.72 cm, 0.24 deg | 0.9 / 1.1 cm, 0.30 deg
+#   2 m:   0.08 / 1.3 cm,  0.35 deg | 1.3 / 1.9 cm, 0.45 deg
+#   3 m:   0.16 / 3.4 cm,  0.62 deg | 2.7 / 4.8 cm, 0.84 deg
+#   4 m:   0.26 / 6.7 cm,  0.94 deg | 4.2 / 11 cm,  1.44 deg
+# Along the line of sight the known camera height and pitch make the marker's elevation a
+# range measurement; across it, a small marker far away cannot tell a sideways step from a
+# turn (the error grows as the distance squared).
+@pytest.mark.parametrize("distance, across_cm", [(2.0, 1.3), (3.0, 3.4), (4.0, 6.7)])
+def test_corner_noise_error_statistics(distance, across_cm):
+    """0.2 px of corner noise: the refined estimate is unbiased, its spread is the covariance
+    it reports (NEES ~ 3), across the line of sight as measured above, and it beats PnP
+    alone."""
+    pose = pose_facing(POSTER, distance, 0.8, 0.2)
+    s = corners_seen(pose)
+    los = pose[2] - 0.2
+    u, v = np.array([math.cos(los), math.sin(los)]), np.array([-math.sin(los), math.cos(los)])
+    rng = np.random.default_rng(7)
+    n = 200
+    errors = {True: [], False: []}
+    nees = []
+    for _ in range(n):
+        sn = s + rng.normal(0.0, 0.2 * PX, s.shape)
+        for refine in (True, False):
+            m = robot_pose_from_marker(sn, POSTER.marker_size, POSTER, CAM, H, refine=refine,
+                                       pixel_sigma=0.2)
+            e = pose_error(m.pose, pose)
+            errors[refine].append(e)
+            if refine:
+                nees.append(e @ np.linalg.solve(m.cov, e))
+    E, E_pnp = np.array(errors[True]), np.array(errors[False])
+    std = np.sqrt(np.diag(m.cov))
+    assert np.all(np.abs(E.mean(axis=0)) < 4.0 * std / math.sqrt(n))  # unbiased
+    assert 2.5 < np.mean(nees) < 3.5
+    along, across = E[:, :2] @ u, E[:, :2] @ v
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    assert rms(along) < 0.005
+    assert rms(across) == pytest.approx(across_cm / 100, rel=0.2)
+    assert rms(np.hypot(E[:, 0], E[:, 1])) < rms(np.hypot(E_pnp[:, 0], E_pnp[:, 1]))
+    assert rms(E[:, 2]) < rms(E_pnp[:, 2])
+
+
+# -- the filter --------------------------------------------------------------------------
+def measurement(pose, std=(0.03, 0.03, 0.02)):
+    return MarkerPose(tuple(float(v) for v in pose), tuple(map(tuple, np.diag(np.square(std)))),
+                      0.0, 0.0, 0.0, tuple(float(v) for v in pose))
+
+
+def test_filter_of_a_standing_robot_is_the_recursive_mean():
+    """No process noise, no floor, equal measurement covariances R: after n measurements the
+    estimate is their mean and its covariance R / n."""
+    f = PoseFilter(LocalizerConfig(process_noise=[0.0] * 3, measurement_floor=[0.0] * 3,
+                                   gate=1e9))
+    rng = np.random.default_rng(3)
+    zs = np.array([2.0, 0.5, 0.3]) + rng.normal(0.0, 1.0, (40, 3)) * [0.03, 0.03, 0.02]
+    st = FilterState()
+    for k, z in enumerate(zs):
+        st = f.predict(st, 0.1)
+        st, ok = f.update(st, 0.1 * k, measurement(z))
+        assert ok
+    np.testing.assert_allclose(st.mean, zs.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(st.P, np.diag(np.square([0.03, 0.03, 0.02])) / len(zs), atol=1e-15)
+
+
+def test_filter_rejects_an_outlier_and_restarts_after_a_real_jump():
+    f = PoseFilter(LocalizerConfig(reset_after=5))
+    truth = np.array([2.0, 0.5, 0.3])
+    rng = np.random.default_rng(4)
+    st = FilterState()
+    for k in range(20):
+        st = f.predict(st, 0.1)
+        st, _ = f.update(st, 0.1 * k, measurement(truth + rng.normal(0, 1, 3) * [0.03, 0.03, 0.02]))
+    before = st
+    st, ok = f.update(f.predict(st, 0.1), 2.0, measurement(truth + [1.0, 0.0, 0.0]))
+    assert not ok and st.rejected == 1 and st.rejected_in_a_row == 1
+    assert st.mean == before.mean  # unchanged by the outlier
+    st, ok = f.update(f.predict(st, 0.1), 2.1, measurement(truth))
+    assert ok and st.rejected_in_a_row == 0
+    jumped = truth + [1.0, 0.0, 0.0]  # the robot really is elsewhere (pushed, a wrong start)
+    results = []
+    for k in range(5):
+        st, ok = f.update(f.predict(st, 0.1), 2.2 + 0.1 * k, measurement(jumped))
+        results.append(ok)
+    assert results == [False] * 4 + [True]
+    assert st.resets == 1 and st.mean == tuple(jumped)
+
+
+def test_filter_follows_a_walking_robot_and_uses_the_velocity_when_given():
+    """0.2 m/s with 3 cm measurements every 0.1 s: the constant-position filter tracks with
+    a lag of a few centimetres and never rejects; with the velocity input, no lag."""
+    rng = np.random.default_rng(5)
+    v = np.array([0.2, 0.0, 0.05])
+    results = {}
+    for with_velocity in (False, True):
+        f, st = PoseFilter(), FilterState()
+        errs = []
+        for k in range(300):
+            truth = np.array([0.0, 0.5, 0.0]) + v * 0.1 * k
+            st = f.predict(st, 0.1 if k else 0.0, v if with_velocity else None)
+            st, _ = f.update(st, 0.1 * k, measurement(truth + rng.normal(0, 1, 3)
+                                                      * [0.03, 0.03, 0.02]))
+            errs.append(pose_error(st.mean, truth))
+        results[with_velocity] = (np.array(errs[50:]), st)
+    lagging, st = results[False]
+    assert st.rejected == 0
+    assert np.mean(lagging[:, 0]) < -0.005  # behind the robot
+    assert np.sqrt(np.mean(lagging[:, :2] ** 2)) < 0.04
+    ahead, st = results[True]
+    assert st.rejected == 0
+    assert abs(np.mean(ahead[:, 0])) < 0.004
+    assert np.sqrt(np.mean(ahead[:, :2] ** 2)) < np.sqrt(np.mean(lagging[:, :2] ** 2))
+
+
+def test_filter_wraps_the_yaw():
+    f, st = PoseFilter(), FilterState()
+    for k, yaw in enumerate([math.pi - 0.01, -math.pi + 0.01] * 5):
+        st, ok = f.update(f.predict(st, 0.1), 0.1 * k, measurement([1.0, 0.0, yaw]))
+        assert ok
+    assert abs(math.remainder(st.mean[2] - math.pi, 2 * math.pi)) < 0.011
+
+
+def test_estimate_is_valid_within_max_age_of_an_accepted_measurement():
+    f = PoseFilter(LocalizerConfig(max_age=1.0))
+    st = FilterState()
+    assert not f.valid(st, 0.0)
+    st, _ = f.update(st, 2.0, measurement([1.0, 0.0, 0.0]))
+    assert f.valid(st, 2.0) and f.valid(st, 3.0) and not f.valid(st, 3.1)
+
+
+def test_bad_localizer_config_is_a_clear_error():
+    with pytest.raises(ValueError, match="process_noise"):
+        PoseFilter(LocalizerConfig(process_noise=[0.1, 0.1]))
+    with pytest.raises(ValueError, match="gate"):
+        PoseFilter(LocalizerConfig(gate=0.0))
+
+
+# -- the LeafSystem ----------------------------------------------------------------------
+def walk(t):
+    """The robot walking towards the poster, 0.1 m/s along x."""
+    return np.array([1.0 + 0.1 * t, 0.2, 0.05])
+
+
+OCCLUDED = (3.0, 4.5)
+
+
+class SyntheticFeatures(LeafSystem):
+    """The FeatureEstimator's ``features`` (13) of the robot walking :func:`walk`: the true
+    corners with 0.2 px of noise (seeded per sample), lost while OCCLUDED."""
+
+    def __init__(self, period=0.1, seed=0):
+        super().__init__()
+        self.period, self.seed = period, seed
+        self._x = self.DeclareDiscreteState(13)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclareStateOutputPort("features", self._x)
+
+    def _sample(self, context, discrete_state):
+        t = context.get_time()
+        x = discrete_state.get_mutable_vector(self._x)
+        if OCCLUDED[0] <= t + 1e-9 < OCCLUDED[1]:
+            x.SetAtIndex(12, 0.0)  # s, Z keep their last values, as the estimator's
+            return
+        k = int(round(t / self.period))
+        s = corners_seen(walk(t)) + np.random.default_rng((self.seed, k)).normal(
+            0.0, 0.2 * PX, (4, 2))
+        x.SetFromVector(np.r_[s.reshape(-1), np.full(4, 2.5), 1.0])
+
+
+def localizer_diagram(velocity=False):
+    b = DiagramBuilder()
+    feats = b.AddNamedSystem("features", SyntheticFeatures())
+    loc = b.AddNamedSystem("localizer", LandmarkLocalizer(POSTER, CAM, H, period=0.1,
+                                                          offset=0.01))
+    b.Connect(feats.get_output_port(), loc.GetInputPort("features"))
+    if velocity:
+        v = b.AddSystem(ConstantVectorSource([0.1, 0.0, 0.0]))
+        b.Connect(v.get_output_port(), loc.GetInputPort("velocity"))
+    logs = {k: LogVectorOutput(loc.GetOutputPort(k), b, 0.1) for k in ("pose", "valid")}
+    return b.Build(), loc, logs
+
+
+def simulate(diagram, loc, logs, t_end=8.0):
+    context = diagram.CreateDefaultContext()
+    Simulator(diagram, context).AdvanceTo(t_end)
+    est = loc.GetOutputPort("estimate").Eval(loc.GetMyContextFromRoot(context))
+    log = {k: lg.FindLog(context) for k, lg in logs.items()}
+    return est, log["pose"].sample_times(), log["pose"].data(), log["valid"].data()[0]
+
+
+def test_localizer_in_a_diagram_tracks_the_walk_and_flags_the_occlusion():
+    """Synthetic features of the robot walking 1.9 to 3 m from the poster: invalid before the
+    first image, then within 5 cm and 1.5 deg of the truth (the filter lags the walk by
+    about a period); invalid from max_age after the target is hidden until it is back;
+    with the velocity input, closer; two fresh contexts give identical results."""
+    diagram, loc, logs = localizer_diagram()
+    est, t, pose, valid = simulate(diagram, loc, logs)
+    assert isinstance(est, PoseEstimate) and est.valid
+    assert est.rejected == 0
+    assert est.accepted == 80 - 15  # every image but the 15 hidden ones
+    assert (est.x, est.y, est.yaw) == tuple(pose[:, -1])
+    t = np.round(t, 6)
+    assert valid[t == 0.0][0] == 0.0
+    seen = (t > 0.0) & ~((t > OCCLUDED[0] + 1.0) & (t <= OCCLUDED[1]))
+    assert np.all(valid[seen] == 1.0) and np.all(valid[~seen] == 0.0)
+    # the estimate at t is from the images up to t - 0.1 + 0.01 (the last one at kT - 0.09)
+    truth = np.array([walk(ti - 0.1) for ti in t]).T
+    ok = seen & ((t < OCCLUDED[0]) | (t > OCCLUDED[1] + 1.0)) & (t > 1.0)
+    err = pose[:, ok] - truth[:, ok]
+    assert np.max(np.hypot(err[0], err[1])) < 0.05
+    assert np.max(np.abs(err[2])) < math.radians(1.5)
+    again = simulate(diagram, loc, logs)
+    assert again[0] == est
+    np.testing.assert_array_equal(again[2], pose)
+    # with the robot's velocity the filter does not lag
+    d2, l2, g2 = localizer_diagram(velocity=True)
+    _, _, pose_v, _ = simulate(d2, l2, g2)
+    err_v = pose_v[:, ok] - truth[:, ok]
+    assert abs(np.mean(err_v[0])) < abs(np.mean(err[0]))
+
+
+def test_localizer_outputs_do_not_feed_through_and_bad_inputs_are_refused():
+    loc = LandmarkLocalizer(POSTER, CAM, H)
+    for i in range(loc.num_input_ports()):
+        for o in range(loc.num_output_ports()):
+            assert not loc.HasDirectFeedthrough(i, o)
+    context = loc.CreateDefaultContext()
+    f = np.r_[corners_seen(pose_facing(POSTER, 2.0)).reshape(-1), np.full(4, 2.0), 1.0]
+    f[3] = np.nan
+    loc.GetInputPort("features").FixValue(context, f)
+    with pytest.raises(ValueError, match="features"):
+        Simulator(loc, context).AdvanceTo(0.05)  # the update at t = 0
+    with pytest.raises(ValueError, match="com_height"):
+        LandmarkLocalizer(POSTER, CAM, -1.0)
