@@ -145,6 +145,64 @@ def test_corner_noise_error_statistics(distance, across_cm):
     assert rms(E[:, 2]) < rms(E_pnp[:, 2])
 
 
+def render_corners(pose, poster=POSTER):
+    """The marker's corners as the detector finds them in the image Drake renders (VTK) from
+    the camera of the robot at ``pose`` (None: not found)."""
+    from pydrake.geometry import (
+        DepthRange,
+        DepthRenderCamera,
+        ColorRenderCamera,
+        MakeRenderEngineVtk,
+        RenderEngineVtkParams,
+        SceneGraph,
+    )
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.systems.sensors import RgbdSensor
+
+    from vbdrake.servo.experiment import _core
+    from vbdrake.servo.features import add_poster, detect_corners, features_from_corners
+
+    b = DiagramBuilder()
+    sg = b.AddSystem(SceneGraph())
+    sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    add_poster(sg, poster)
+    R_WC, p_WC = camera_pose(pose[:2], pose[2], CAM, H)
+    core = _core(CAM)
+    sensor = b.AddSystem(RgbdSensor(sg.world_frame_id(), RigidTransform(RotationMatrix(R_WC), p_WC),
+                                    ColorRenderCamera(core, False),
+                                    DepthRenderCamera(core, DepthRange(0.06, 29.0))))
+    b.Connect(sg.get_query_output_port(), sensor.query_object_input_port())
+    diagram = b.Build()
+    context = diagram.CreateDefaultContext()
+    rgb = np.asarray(sensor.color_image_output_port().Eval(
+        sensor.GetMyContextFromRoot(context)).data)
+    corners = detect_corners(rgb, poster.marker_id)
+    return None if corners is None else features_from_corners(corners, CAM, poster.marker_size)[0]
+
+
+# Measured on 18 renders (1.5 to 4 m, straight in front and 0.6 m to either side, yawed
+# 0 to 0.2 rad off the line of sight): refined 0.63 cm RMS, 1.8 cm max, 0.11 deg RMS, 0.26 deg
+# max; PnP alone 4.3 cm RMS, 17 cm max (a frontal view at 4 m: IPPE's pose tilted 7 deg).
+@pytest.mark.parametrize("distance, lateral, yaw_off", [
+    (1.5, 0.0, 0.0), (2.5, 0.0, 0.0), (3.0, -0.6, -0.2), (3.5, 0.6, 0.15), (4.0, 0.0, 0.0),
+    (4.0, -0.6, -0.2)])
+def test_pose_from_rendered_pixels(distance, lateral, yaw_off):
+    """The corners the detector finds in Drake's render: the refined pose within 2 cm and
+    0.3 deg, with a residual below half a pixel; PnP alone, at 4 m straight in front, over
+    10 cm off, and the planar model's residual at its pose says so (over 3 px)."""
+    pose = pose_facing(POSTER, distance, lateral, yaw_off)
+    s = render_corners(pose)
+    assert s is not None
+    m = robot_pose_from_marker(s, POSTER.marker_size, POSTER, CAM, H)
+    e = pose_error(m.pose, pose)
+    assert math.hypot(e[0], e[1]) < 0.02 and abs(e[2]) < math.radians(0.3)
+    assert m.residual_px < 0.5
+    raw = robot_pose_from_marker(s, POSTER.marker_size, POSTER, CAM, H, refine=False)
+    e_raw = pose_error(raw.pose, pose)
+    if (distance, lateral) == (4.0, 0.0):
+        assert math.hypot(e_raw[0], e_raw[1]) > 0.1 and raw.residual_px > 3.0
+
+
 # -- the filter --------------------------------------------------------------------------
 def measurement(pose, std=(0.03, 0.03, 0.02)):
     return MarkerPose(tuple(float(v) for v in pose), tuple(map(tuple, np.diag(np.square(std)))),
