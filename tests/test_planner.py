@@ -393,6 +393,81 @@ def test_arrival_stops_the_command():
     np.testing.assert_array_equal(out["command"], np.zeros(3))
 
 
+def _estimate_system(valid_times=None, valid_values=None, pose=(1.3, 1.9, 0.0), yaw=0.0):
+    """A PlannerVectorField reading the ``pose_estimate`` input (localization="estimate"),
+    com_state left unconnected, with a ``pose_valid`` schedule (ZOH) if given."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    b = DiagramBuilder()
+    vf = b.AddSystem(PlannerVectorField([grid()], [GOAL], PlannerConfig(), seed=7,
+                                        localization="estimate"))
+    est = b.AddSystem(ConstantVectorSource(list(pose)))
+    y = b.AddSystem(ConstantVectorSource([yaw, 0.0, 0.0]))
+    b.Connect(est.get_output_port(), vf.GetInputPort("pose_estimate"))
+    b.Connect(y.get_output_port(), vf.GetInputPort("trunk_yaw"))
+    if valid_times is not None:
+        v = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            valid_times, np.array([valid_values], float))))
+        b.Connect(v.get_output_port(), vf.GetInputPort("pose_valid"))
+    logs = {n: LogVectorOutput(vf.GetOutputPort(n), b, 0.1) for n in ("vector_field", "command")}
+    return b.Build(), vf, logs
+
+
+def test_estimate_localization_reads_the_pose_input():
+    """localization="estimate": the field at the estimated position, expressed through the
+    estimate's yaw error against the trunk yaw (as the synthetic noise is); com_state unused."""
+    from pydrake.systems.analysis import Simulator
+
+    q = np.array([1.3, 1.9])
+    s = grid().lookup(*q)
+    yaw, yaw_err = s.theta0, 0.1
+    diagram, vf, _ = _estimate_system(pose=(*q, yaw + yaw_err), yaw=yaw)
+    sim = Simulator(diagram)
+    sim.Initialize()
+    ctx = vf.GetMyContextFromRoot(sim.get_context())
+    expected = vf.evaluate(q, 0, False, yaw_err, 0, yaw, False)
+    np.testing.assert_allclose(vf.GetOutputPort("vector_field").Eval(ctx), expected, atol=1e-12)
+    assert expected[0] == pytest.approx(s.theta0 - yaw_err)
+    np.testing.assert_allclose(vf.GetOutputPort("localization").Eval(ctx), [*q, yaw + yaw_err],
+                               atol=1e-12)
+    # the same field as the default localization's at the true CoM, without the yaw error
+    out = _eval_vf(_vf_system()[0], q, yaw=yaw)
+    diagram, vf, _ = _estimate_system(pose=(*q, yaw), yaw=yaw)
+    sim = Simulator(diagram)
+    sim.Initialize()
+    ctx = vf.GetMyContextFromRoot(sim.get_context())
+    np.testing.assert_array_equal(vf.GetOutputPort("vector_field").Eval(ctx), out["vector_field"])
+    with pytest.raises(ValueError, match="localization"):
+        PlannerVectorField([grid()], [GOAL], PlannerConfig(), localization="odometry")
+
+
+def test_estimate_not_valid_slows_the_robot_to_a_stop_and_holds():
+    """pose_valid 0 from 2 s to 5 s: the speed ramps down at max_acceleration to zero, the
+    command is zero, the rest of the field held; valid again, it walks again."""
+    from pydrake.systems.analysis import Simulator
+
+    q = np.array([1.3, 1.9])
+    yaw = grid().lookup(*q).theta0
+    diagram, vf, logs = _estimate_system([0.0, 2.0, 5.0, 20.0], [1.0, 0.0, 1.0, 1.0],
+                                         pose=(*q, yaw), yaw=yaw)
+    context = diagram.CreateDefaultContext()
+    Simulator(diagram, context).AdvanceTo(8.0)
+    t = np.round(logs["vector_field"].FindLog(context).sample_times(), 6)
+    field = logs["vector_field"].FindLog(context).data()
+    command = logs["command"].FindLog(context).data()
+    speed = field[6]
+    before, lost, back = speed[(t > 1.0) & (t <= 2.0)], speed[(t > 2.0) & (t <= 5.0)], speed[t > 6.5]
+    assert np.all(before == pytest.approx(0.2))
+    cap = PlannerConfig().max_acceleration * 0.1
+    assert np.all(np.diff(np.r_[before[-1], lost]) >= -cap - 1e-12)
+    assert lost[-1] == 0.0 and np.all(command[:, (t > 3.5) & (t <= 5.0)] == 0.0)
+    held = field[:, (t > 3.5) & (t <= 5.0)]
+    np.testing.assert_array_equal(held[:6], np.repeat(held[:6, :1], held.shape[1], axis=1))
+    assert np.all(back == pytest.approx(0.2))
+
+
 # ---------------------------------------------------------------------------------------------
 # The global planner (Hayet et al. 2012)
 # ---------------------------------------------------------------------------------------------

@@ -49,14 +49,20 @@ class PlannerVectorField(LeafSystem):
         input_ports:
         - com_state
         - trunk_yaw
+        - pose_estimate (localization="estimate")
+        - pose_valid (localization="estimate")
         output_ports:
         - vector_field
         - command
         - localization
         - status
 
-    - ``com_state`` (9): the CoM position, velocity, acceleration (the plant's).
+    - ``com_state`` (9): the CoM position, velocity, acceleration (the plant's); read only
+      with ``localization="true"``.
     - ``trunk_yaw`` (3): the trunk yaw, rate, acceleration (the generator's).
+    - ``pose_estimate`` (3), ``pose_valid`` (1), with ``localization="estimate"``: the
+      robot's (x, y, yaw) from a localizer (:class:`~vbdrake.mission.localizer.
+      LandmarkLocalizer`'s ``pose`` and ``valid``; ``pose_valid`` unconnected: always valid).
     - ``vector_field`` (7): [theta0, d theta/dx, d theta/dy, speed sign s, region, lateral e,
       speed]: theta* at the estimated position, expressed in the world through the yaw
       estimate (theta* - yaw error, so that the heading and velocity the robot commands in its
@@ -84,8 +90,14 @@ class PlannerVectorField(LeafSystem):
     - ``status`` (3): [index of the current sub-goal q^s, arrived (0/1), the field's mode
       3 s + e before the slew: 3 forward, -3 backward, +-1 lateral, 0 none].
 
-    Localization: p_hat = c + n_p, yaw_hat = yaw + n_yaw, white Gaussian, one draw per update
-    from ``numpy.random.default_rng((seed, k))`` with k the sample index (reproducible).
+    Localization (``localization="true"``, the default): p_hat = c + n_p, yaw_hat = yaw +
+    n_yaw, white Gaussian, one draw per update from ``numpy.random.default_rng((seed, k))``
+    with k the sample index (reproducible). With ``localization="estimate"``: p_hat and
+    yaw_hat are the ``pose_estimate`` input (the config's synthetic noise is not added), the
+    yaw error yaw_hat - yaw against the generator's trunk yaw; while ``pose_valid`` is 0 the
+    state is held, the speed slewed to zero and the yaw-rate command zero (the robot that does
+    not know where it is stops; the sub-goal, the arrival and the averaging buffer wait for
+    the next valid estimate).
 
     Switching the field's mode (forward / lateral / backward, see :meth:`FieldGrid.lookup`):
     a switch against the synthesis' order (backward -> forward, which no optimal path makes)
@@ -102,9 +114,16 @@ class PlannerVectorField(LeafSystem):
     ``period`` with ``offset`` (just before the generator's samples) and at initialization.
     """
 
+    LOCALIZATIONS = ("true", "estimate")
+
     def __init__(self, fields: list[FieldGrid], subgoals, config: PlannerConfig, seed: int = 0,
-                 period: float = 0.1, offset: float = 0.095, average_samples: int = 16):
+                 period: float = 0.1, offset: float = 0.095, average_samples: int = 16,
+                 localization: str = "true"):
         super().__init__()
+        if localization not in self.LOCALIZATIONS:
+            raise ValueError(f"PlannerVectorField: localization must be one of "
+                             f"{', '.join(self.LOCALIZATIONS)}, got {localization!r}")
+        self.localization = localization
         if not fields or len(fields) != len(subgoals):
             raise ValueError(f"PlannerVectorField needs one field per sub-goal, got "
                              f"{len(fields)} fields and {len(subgoals)} sub-goals")
@@ -118,6 +137,9 @@ class PlannerVectorField(LeafSystem):
         self._size = _BUF + 2 * self.average_samples + 1
         self._com_port = self.DeclareVectorInputPort("com_state", 9)
         self._yaw_port = self.DeclareVectorInputPort("trunk_yaw", 3)
+        if localization == "estimate":
+            self._pose_port = self.DeclareVectorInputPort("pose_estimate", 3)
+            self._valid_port = self.DeclareVectorInputPort("pose_valid", 1)
         self._state = self.DeclareDiscreteState(np.zeros(self._size))
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
@@ -223,16 +245,37 @@ class PlannerVectorField(LeafSystem):
         return max(cfg.min_speed, v)
 
     # -- update --------------------------------------------------------------------------
-    def _update(self, context, discrete_state):
+    def localize(self, context, yaw: float, k: int):
+        """(p_hat (2,), the yaw error yaw_hat - yaw), or None while the estimate is not
+        valid (``localization="estimate"``)."""
+        if self.localization == "estimate":
+            est = np.asarray(self._pose_port.Eval(context), float)
+            if not np.all(np.isfinite(est)):
+                raise ValueError(f"PlannerVectorField: pose_estimate {est} is not finite")
+            if self._valid_port.HasValue(context) and not self._valid_port.Eval(context)[0] > 0.5:
+                return None
+            return est[:2], float(wrap_angle(est[2] - yaw))
         c = np.asarray(self._com_port.Eval(context), float)
+        if not np.all(np.isfinite(c[:2])):
+            raise ValueError(f"PlannerVectorField: com_state {c[:2]} is not finite")
+        n_p, n_yaw = self.noise(k)
+        return c[:2] + n_p, n_yaw
+
+    def _update(self, context, discrete_state):
         yaw = float(self._yaw_port.Eval(context)[0])
-        if not (np.all(np.isfinite(c[:2])) and math.isfinite(yaw)):
-            raise ValueError(f"PlannerVectorField: com_state {c[:2]} or trunk yaw {yaw} is "
-                             f"not finite")
+        if not math.isfinite(yaw):
+            raise ValueError(f"PlannerVectorField: trunk yaw {yaw} is not finite")
         old = context.get_discrete_state(self._state).get_value()
         k = self.sample_index(context.get_time())
-        n_p, n_yaw = self.noise(k)
-        p_est = c[:2] + n_p
+        located = self.localize(context, yaw, k)
+        if located is None:  # lost: hold, slowing down to a stop at max_acceleration
+            new = old.copy()
+            new[VF_SPEED], new[_YAW_RATE] = 0.0, 0.0
+            if int(old[_BUF + 2 * self.average_samples]) > 1:
+                new = self._slew(new, old)
+            discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+            return
+        p_est, n_yaw = located
         # arrival on the estimate averaged over one gait cycle (the CoM sways across it)
         K = self.average_samples
         buf = old[_BUF:_BUF + 2 * K].reshape(K, 2).copy()
