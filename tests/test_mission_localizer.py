@@ -3,7 +3,6 @@ against the closed form (the true corners projected from a known pose), its erro
 under corner noise, the filter against the recursive mean and its outlier gate, and the
 LeafSystem in a small diagram fed by synthetic features."""
 
-import dataclasses as dc
 import math
 
 import numpy as np

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake.locomotion.pieces import VelocityPiece
@@ -20,7 +20,6 @@ from vbdrake.mission.supervisor import (
     MissionLogic,
     MissionMode,
     MissionSupervisor,
-    Transition,
     check_phase_slots,
     marker_side_pixels,
     write_events_csv,
@@ -227,7 +226,8 @@ def test_reference_changes_by_at_most_a_T_per_tick():
 
 def test_piece_slots_are_owned_once_in_every_phase():
     p = WalkingParameters()
-    pieces = [VelocityPiece(), VectorFieldPiece(PlannerConfig(landmark=[6.0, 0.0], goal=[3.0, 0.0])),
+    pieces = [VelocityPiece(),
+              VectorFieldPiece(PlannerConfig(landmark=[6.0, 0.0], goal=[3.0, 0.0])),
               VisualServoPiece(CAM, np.zeros(8), visual_weight=1.0), FootholdPiece(p)]
     check_phase_slots(MissionConfig(terrain=True, always_active=["footholds"]), pieces)
     with pytest.raises(ValueError, match="'vector_field' and 'velocity' both claim the 'velocity'"):

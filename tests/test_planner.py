@@ -458,7 +458,8 @@ def test_estimate_not_valid_slows_the_robot_to_a_stop_and_holds():
     field = logs["vector_field"].FindLog(context).data()
     command = logs["command"].FindLog(context).data()
     speed = field[6]
-    before, lost, back = speed[(t > 1.0) & (t <= 2.0)], speed[(t > 2.0) & (t <= 5.0)], speed[t > 6.5]
+    before, lost = speed[(t > 1.0) & (t <= 2.0)], speed[(t > 2.0) & (t <= 5.0)]
+    back = speed[t > 6.5]
     assert np.all(before == pytest.approx(0.2))
     cap = PlannerConfig().max_acceleration * 0.1
     assert np.all(np.diff(np.r_[before[-1], lost]) >= -cap - 1e-12)

@@ -41,7 +41,13 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from vbdrake.geometry import rot2, rot_z
 from vbdrake.parameters import CameraParameters
 from vbdrake.servo.features import PosterConfig
-from vbdrake.servo.model import camera_pose, interaction_matrix, mount_offset, planar_twist_map, project
+from vbdrake.servo.model import (
+    camera_pose,
+    interaction_matrix,
+    mount_offset,
+    planar_twist_map,
+    project,
+)
 
 
 # ----------------------------------------------------------------------------------------
@@ -178,8 +184,8 @@ def robot_pose_from_marker(s, marker_size: float, poster: PosterConfig, cam: Cam
     height and pitch known) fitted to the corners by Gauss-Newton from each PnP solution; the
     one with the smaller residual. Otherwise the pose read off PnP's six-degree camera pose
     (:func:`planar_pose_from_camera`), its solution with the smaller tilt off the planar
-    model (which is also the one ``tilt``, ``height_error`` and ``pnp_pose`` report). ``pixel_sigma``: the corner noise
-    (px) of the covariance."""
+    model (which is also the one ``tilt``, ``height_error`` and ``pnp_pose`` report).
+    ``pixel_sigma``: the corner noise (px) of the covariance."""
     s = np.asarray(s, float).reshape(4, 2)
     if not np.all(np.isfinite(s)):
         raise ValueError(f"robot_pose_from_marker: corners are not finite: {s.tolist()}")

@@ -432,7 +432,8 @@ class MissionSupervisor(LeafSystem):
         f = self._input(self._features_in, context, np.zeros(13))
         crossed = self._input(self._terrain_in, context, np.zeros(1))
         visible = bool(f[12] > 0.5)
-        detected = visible and marker_side_pixels(f[:8], self.focal) >= self.config.min_target_pixels
+        detected = (visible and marker_side_pixels(f[:8], self.focal)
+                    >= self.config.min_target_pixels)
         converged = (visible and self.s_star is not None
                      and float(np.linalg.norm(f[:8] - self.s_star)) < self.config.converged_error)
         return Events(arrived=bool(status[1] > 0.5), target_detected=detected,
