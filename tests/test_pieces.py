@@ -308,3 +308,31 @@ def test_no_subclass_of_the_walking_pattern_generator():
     for mod in pkgutil.walk_packages(vbdrake.__path__, "vbdrake."):
         importlib.import_module(mod.name)
     assert WalkingPatternGenerator.__subclasses__() == []
+
+
+def test_history_is_a_list_whose_copy_does_not_grow():
+    """The generator's history (every footstep placed, every solve time) behaves as the list
+    it replaces, and a deep copy, which Drake makes of the state at every tick, shares its
+    frozen part: copying it costs the same at 100 and at 100 000 items."""
+    from vbdrake.locomotion.gait import History
+
+    ref, h = [], History()
+    for k in range(1000):
+        ref.append(k * 0.5)
+        h.append(k * 0.5)
+        if k % 97 == 0:
+            c = copy.deepcopy(h)
+            assert list(c) == ref and len(c) == len(ref) and c[-1] == ref[-1]
+            c.append(-1.0)  # a copy is independent of its original
+            assert len(h) == len(ref)
+    assert h == ref and list(reversed(h)) == ref[::-1] and h[3:10] == ref[3:10]
+    assert h[-1] == ref[-1] and h[0] == ref[0]
+    h.replace(5, 99.0)  # inside a frozen chunk: copied on write, earlier copies unchanged
+    c = copy.deepcopy(h)
+    h.replace(6, 77.0)
+    assert c[5] == 99.0 and c[6] == ref[6] and h[6] == 77.0
+    big = History(range(100_000))
+    twin = copy.deepcopy(big)
+    assert twin._chunks is big._chunks  # the frozen part is shared, not copied
+    assert len(twin._tail) < 2 * History.CHUNK  # what a copy copies is bounded
+    assert list(twin) == list(range(100_000))

@@ -8,8 +8,10 @@ at any time between two samples (jerk held piecewise constant).
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -20,7 +22,93 @@ from vbdrake.parameters import WalkingParameters
 EPS = 1e-9
 
 
-@dc.dataclass
+class History(Sequence):
+    """An append-only sequence whose copy costs the same however long it grows.
+
+    The generator's state is copied at every tick (Drake clones an abstract state by deep copy,
+    and the update works on a copy), and a run's history (every footstep placed, every solve
+    time) grows with its length: as a list, the per-tick cost grew with the run and the whole
+    run with its square. Here the items are kept in frozen chunks (tuples, shared by every
+    copy: nothing changes them) and a short tail (copied); a deep copy copies the tail only.
+    Items must not be changed in place once appended (a :class:`Footstep` is frozen);
+    :meth:`replace` swaps one, copying its chunk if it is frozen already.
+    """
+
+    CHUNK = 16
+
+    __slots__ = ("_chunks", "_tail", "_frozen")
+
+    def __init__(self, items=()):
+        self._chunks = ()  # tuples of CHUNK items each
+        self._frozen = 0  # items in the chunks
+        self._tail = list(items)
+        self._spill()
+
+    def _spill(self):
+        while len(self._tail) >= 2 * self.CHUNK:  # keep at least CHUNK items in the tail
+            self._chunks = self._chunks + (tuple(self._tail[:self.CHUNK]),)
+            self._frozen += self.CHUNK
+            del self._tail[:self.CHUNK]
+
+    def append(self, item) -> None:
+        self._tail.append(item)
+        self._spill()
+
+    def __len__(self) -> int:
+        return self._frozen + len(self._tail)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError("History index out of range")
+        if i >= self._frozen:
+            return self._tail[i - self._frozen]
+        return self._chunks[i // self.CHUNK][i % self.CHUNK]
+
+    def __iter__(self):
+        for chunk in self._chunks:
+            yield from chunk
+        yield from self._tail
+
+    def __reversed__(self):
+        yield from reversed(self._tail)
+        for chunk in reversed(self._chunks):
+            yield from reversed(chunk)
+
+    def replace(self, i: int, item) -> None:
+        """Put ``item`` at index ``i`` (negative from the end)."""
+        n = len(self)
+        i = i + n if i < 0 else i
+        if i >= self._frozen:
+            self._tail[i - self._frozen] = item
+            return
+        c, k = divmod(i, self.CHUNK)
+        chunk = list(self._chunks[c])
+        chunk[k] = item
+        self._chunks = self._chunks[:c] + (tuple(chunk),) + self._chunks[c + 1:]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and len(self) == len(other) and all(
+            a == b for a, b in zip(self, other))
+
+    def __repr__(self) -> str:
+        return f"History({list(self)!r})"
+
+    def __deepcopy__(self, memo):
+        out = History.__new__(History)
+        out._chunks, out._frozen = self._chunks, self._frozen  # immutable: shared
+        out._tail = copy.deepcopy(self._tail, memo)
+        return out
+
+    def __reduce__(self):  # pickling (a campaign's worker sends metrics, not states; still)
+        return History, (list(self),)
+
+
+@dc.dataclass(frozen=True)
 class Footstep:
     """One foot placement: where a foot landed (or stood at t = 0) and when it lifted."""
 
@@ -33,6 +121,9 @@ class Footstep:
     z: float = 0.0
     roll: float = 0.0  # the sole's tilt on the ground it landed on (about its x, then y)
     pitch: float = 0.0
+
+    def __deepcopy__(self, memo):  # frozen, its fields numbers and a str: shared, not copied
+        return self
 
 
 @dc.dataclass
@@ -157,16 +248,16 @@ class GeneratorState:
     yaw_jerk: np.ndarray
     swing: SwingPlan | None = None
     planned: list = dc.field(default_factory=list)
-    placed: list = dc.field(default_factory=list)
+    placed: History = dc.field(default_factory=History)  # every Footstep, the initial feet first
     solves: int = 0
     qp_failures: int = 0
-    solve_ms: list = dc.field(default_factory=list)
+    solve_ms: History = dc.field(default_factory=History)
     last_status: str = ""
     # What the generator's pieces remember (piece name -> its memory: the servo's Theta^0 and
     # convergence, ...), and since when each piece is active (name -> t, None while off).
     memory: dict = dc.field(default_factory=dict)
     active_since: dict = dc.field(default_factory=dict)
-    relaxed_ticks: list = dc.field(default_factory=list)  # ticks solved without the soft sets
+    relaxed_ticks: History = dc.field(default_factory=History)  # ticks solved without the soft sets
     last_weights: dict = dc.field(default_factory=dict)  # the pieces' term weights of the last tick
     heights: dict = dc.field(default_factory=lambda: {"left": 0.0, "right": 0.0})  # ground z
     tilts: dict = dc.field(default_factory=lambda: {"left": (0.0, 0.0), "right": (0.0, 0.0)})
@@ -190,7 +281,7 @@ def initial_state(params: WalkingParameters, com_xy=(0.0, 0.0), yaw: float = 0.0
     x0, y0 = com_xy
     feet = {LEFT: (x0 - s * half, y0 + c * half, yaw), RIGHT: (x0 + s * half, y0 - c * half, yaw)}
     N = params.horizon
-    placed = [Footstep(side, *feet[side], t_land=0.0) for side in (LEFT, RIGHT)]
+    placed = History(Footstep(side, *feet[side], t_land=0.0) for side in (LEFT, RIGHT))
     return GeneratorState(GaitSchedule(params), feet, 0.0, np.array([x0, 0.0, 0.0]),
                           np.array([y0, 0.0, 0.0]), np.array([yaw, 0.0, 0.0]), np.zeros(N),
                           np.zeros(N), np.zeros(N), placed=placed)
@@ -272,9 +363,9 @@ def mpc_tick(st: GeneratorState, mpc: HerdtMpc, t: float, reference_velocity, me
     if phase == "single" and st.swing is None:
         side = other_side(support_side)
         c = st.schedule.cycle_at(t)
-        for fs in reversed(st.placed):
-            if fs.side == side:
-                fs.t_lift = t
+        for k in range(len(st.placed) - 1, -1, -1):  # that foot's last placement lifts now
+            if st.placed[k].side == side:
+                st.placed.replace(k, dc.replace(st.placed[k], t_lift=t))
                 break
         start = st.feet[side]
         z0 = st.heights[side]

@@ -307,6 +307,7 @@ class WalkingPatternGenerator(LeafSystem):
         sw = st.swing
         swing = None if sw is None else (sw.side, sw.t_lift, sw.t_land, tuple(sw.start),
                                          tuple(sw.target))
+        # the history's copy shares its frozen part (History): constant cost however long
         out.set_value(FootstepPlan(copy.deepcopy(st.placed), copy.deepcopy(st.planned), swing))
 
 
