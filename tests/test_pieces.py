@@ -336,3 +336,48 @@ def test_history_is_a_list_whose_copy_does_not_grow():
     assert twin._chunks is big._chunks  # the frozen part is shared, not copied
     assert len(twin._tail) < 2 * History.CHUNK  # what a copy copies is bounded
     assert list(twin) == list(range(100_000))
+
+
+def test_exclusive_pieces_share_a_slot_one_at_a_time():
+    """A mission's phases: the field and the velocity piece both own the velocity slot, which
+    is refused unless they are declared exclusive; then each drives the robot while it is the
+    active one, and both active at one tick is a clear error naming them."""
+    field = VectorFieldPiece(PlannerConfig(landmark=[6.0, 0.0], goal=[3.0, 0.0], phi_max=0.5))
+    with pytest.raises(ValueError, match="declare them exclusive"):
+        WalkingPatternGenerator(P, pieces=[VelocityPiece(), field])
+    with pytest.raises(ValueError, match="exclusive names 'servo'"):
+        WalkingPatternGenerator(P, pieces=[VelocityPiece(), field],
+                                exclusive=[("velocity", "servo")])
+
+    def diagram(velocity_on: float, field_on: float):
+        b = DiagramBuilder()
+        gen = b.AddNamedSystem("g", WalkingPatternGenerator(
+            P, pieces=[VelocityPiece(), VectorFieldPiece(field.config)],
+            exclusive=[("velocity", "vector_field")]))
+        plant = b.AddNamedSystem("cart_table", CartTablePlant(P, 0.005))
+        b.Connect(plant.GetOutputPort("com_state"), gen.get_com_state_input_port())
+        b.Connect(gen.GetOutputPort("zmp_reference"), plant.get_zmp_input_port())
+        # the velocity task turns at 0.3 rad/s; the field holds a heading of 0.05 rad
+        b.Connect(b.AddSystem(ConstantVectorSource([0.1, 0.0, 0.3])).get_output_port(),
+                  gen.get_reference_velocity_input_port())
+        b.Connect(b.AddSystem(ConstantVectorSource(field_vector())).get_output_port(),
+                  gen.GetInputPort("vector_field"))
+        b.Connect(b.AddSystem(ConstantVectorSource([velocity_on])).get_output_port(),
+                  gen.get_active_input_port("velocity"))
+        b.Connect(b.AddSystem(ConstantVectorSource([field_on])).get_output_port(),
+                  gen.get_active_input_port("vector_field"))
+        return b.Build(), gen
+
+    for field_on in (0.0, 1.0):
+        d, gen = diagram(1.0 - field_on, field_on)
+        ctx = run(d, 6.0)
+        st = gen.generator_state(gen.GetMyContextFromRoot(ctx))
+        assert st.qp_failures == 0
+        yaw = float(st.theta_hat[0])
+        if field_on:  # the field's heading
+            assert abs(yaw - FIELD_HEADING) < 0.03
+        else:  # the velocity task's yaw rate, from the first step on
+            assert yaw > 0.8
+    d, gen = diagram(1.0, 1.0)
+    with pytest.raises(Exception, match="'velocity' and 'vector_field' are both active"):
+        run(d, 1.0)

@@ -148,9 +148,15 @@ class VelocityPiece(Piece):
         return terms
 
 
-def check_slots(pieces) -> dict:
-    """slot -> owning piece; raises ValueError naming both pieces when two claim one slot,
-    or on two pieces with one name or a slot that does not exist."""
+SHAREABLE = ("velocity", "yaw_target")  # slots pieces of one exclusive group may share
+
+
+def check_slots(pieces, exclusive=()) -> dict:
+    """slot -> the pieces that own it (in order). Two pieces may claim one slot only if they
+    are declared exclusive (never active together: a mission's phases, ``exclusive`` groups of
+    piece names) and the slot is one of :data:`SHAREABLE`; otherwise a ValueError names both.
+    Also refused: two pieces with one name, a slot that does not exist, an unknown name in
+    ``exclusive``."""
     owners: dict = {}
     names: dict = {}
     for piece in pieces:
@@ -158,23 +164,34 @@ def check_slots(pieces) -> dict:
             raise ValueError(f"WalkingPatternGenerator: two pieces are named {piece.name!r} "
                              f"({type(names[piece.name]).__name__} and {type(piece).__name__})")
         names[piece.name] = piece
+    groups = [set(g) for g in exclusive]
+    for g in groups:
+        unknown = sorted(g - set(names))
+        if unknown:
+            raise ValueError(f"WalkingPatternGenerator: exclusive names {unknown[0]!r}, which is "
+                             f"no piece (pieces: {', '.join(names)})")
+    for piece in pieces:
         for slot in piece.slots:
             if slot not in SLOTS:
                 raise ValueError(f"WalkingPatternGenerator: piece {piece.name!r} claims an "
                                  f"unknown slot {slot!r} (slots: {', '.join(SLOTS)})")
-            if slot in owners:
-                raise ValueError(
-                    f"WalkingPatternGenerator: pieces {owners[slot].name!r} "
-                    f"({type(owners[slot]).__name__}) and {piece.name!r} "
-                    f"({type(piece).__name__}) both claim the {slot!r} slot; give it to one")
-            owners[slot] = piece
+            for other in owners.get(slot, []):
+                apart = any({other.name, piece.name} <= g for g in groups)
+                if not (apart and slot in SHAREABLE):
+                    raise ValueError(
+                        f"WalkingPatternGenerator: pieces {other.name!r} "
+                        f"({type(other).__name__}) and {piece.name!r} "
+                        f"({type(piece).__name__}) both claim the {slot!r} slot; give it to one"
+                        + (" or declare them exclusive" if slot in SHAREABLE else ""))
+            owners.setdefault(slot, []).append(piece)
     return owners
 
 
 def merge(contributions: dict, owners: dict, horizon: int) -> dict:
     """The keyword arguments of :func:`~vbdrake.locomotion.gait.mpc_tick` from the active
     pieces' contributions (piece name -> Contribution): extras, weights and flags merged (a
-    key given twice is an error naming both pieces), slot values from their owners only."""
+    key given twice is an error naming both pieces), slot values from their active owner only
+    (``owners``: slot -> its pieces, :func:`check_slots`)."""
     out = {"extras": {}, "weights": {}, "flags": {}}
     given: dict = {}
     for name, c in contributions.items():
@@ -187,9 +204,12 @@ def merge(contributions: dict, owners: dict, horizon: int) -> dict:
                 out[field][key] = value
 
     def owned(slot, attr):
-        owner = owners.get(slot)
-        c = contributions.get(owner.name) if owner is not None else None
-        return None if c is None else getattr(c, attr)
+        active = [p for p in owners.get(slot, []) if p.name in contributions]
+        if len(active) > 1:
+            raise ValueError(f"WalkingPatternGenerator: pieces {active[0].name!r} and "
+                             f"{active[1].name!r} are both active, and both own the {slot!r} "
+                             f"slot: they were declared exclusive")
+        return getattr(contributions[active[0].name], attr) if active else None
 
     out["walk"] = owned("velocity", "walk")
     out["lateral_hint"] = owned("velocity", "lateral_hint")

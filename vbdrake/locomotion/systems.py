@@ -93,21 +93,24 @@ class WalkingPatternGenerator(LeafSystem):
     their weights and inputs each tick. Each piece has an input port ``<name>_active``
     (1: > 0.5 active; unconnected: always active) so a supervisor can switch it mid-run.
     Two pieces claiming one slot (the velocity objective, the yaw target, the ZMP-constraint
-    variant, the landing heights) is a ValueError at construction naming both.
+    variant, the landing heights) is a ValueError at construction naming both, unless they are
+    declared ``exclusive`` (groups of piece names never active together, a mission's phases),
+    which may share the velocity and yaw-target slots; two of them active at one tick is a
+    ValueError naming both.
 
     The system's Python members are fixed after construction; everything that changes
     during a simulation is in the Context (one abstract state, a
     :class:`~vbdrake.locomotion.gait.GeneratorState`).
     """
 
-    def __init__(self, params: WalkingParameters | None = None, *, pieces=None,
+    def __init__(self, params: WalkingParameters | None = None, *, pieces=None, exclusive=(),
                  initial_com_xy=(0.0, 0.0), initial_yaw: float = 0.0, closed_loop: bool = True):
         super().__init__()
         self.params = params if params is not None else WalkingParameters()
         self.params.validate()
         self.closed_loop = closed_loop
         self.pieces = tuple(pieces) if pieces is not None else (VelocityPiece(),)
-        self.slot_owners = check_slots(self.pieces)
+        self.slot_owners = check_slots(self.pieces, exclusive)
         self.mpc = self._build_mpc()
         self._initial = initial_state(self.params, initial_com_xy, initial_yaw)
         for piece in self.pieces:
@@ -154,8 +157,10 @@ class WalkingPatternGenerator(LeafSystem):
         yaw jerk, foot yaw (their weights the ``yaw_target`` owner's per tick), the yaw limits,
         then the pieces'."""
         p = self.params
-        velocity = self.slot_owners.get("velocity")
-        zmp = self.slot_owners.get("zmp_constraint")
+        # the first velocity owner's first term goes second, as in eq. 3.14; the ZMP
+        # constraint has one owner at most
+        velocity = (self.slot_owners.get("velocity") or [None])[0]
+        zmp = (self.slot_owners.get("zmp_constraint") or [None])[0]
         vterms = velocity.position_terms(p) if velocity is not None else []
         terms = [JerkTerm(p.jerk_weight), *vterms[:1], ZmpCentringTerm(p.zmp_weight),
                  FootstepRegularizationTerm(), *vterms[1:]]
