@@ -10,12 +10,10 @@ run's ``status`` (see :func:`run_scenario`).
 
 import contextlib
 import csv
-import dataclasses as dc
 import glob
 import json
 import math
 import os
-import re
 import shutil
 import time
 import traceback
@@ -24,11 +22,25 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
-from vbdrake.scenario.load import check_path, normalize_tags, resolve_key, set_path, validate
+from vbdrake.scenario.build import (  # noqa: F401 (the diagram's helpers, used here and by users)
+    STATUSES,
+    BuiltDiagram,
+    worst_status,
+    mean_velocity,
+    push_schedule,
+    standard_loggers,
+    zoh_source,
+)
+from vbdrake.scenario.load import (
+    check_path,
+    key_part,
+    normalize_tags,
+    resolve_key,
+    set_path,
+    validate,
+)
 from vbdrake.scenario.schema import Push, Scenario, VelocityCommand  # noqa: F401 (the schema)
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
@@ -64,21 +76,6 @@ def _yaml_problem(exc) -> str:
     if context and cmark is not None:
         text += f" ({context} from line {cmark.line + 1}, column {cmark.column + 1})"
     return text
-
-
-def key_part(dotted: str, part: str) -> tuple[str, list[int]]:
-    """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
-    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
-    if not m:
-        raise ValueError(f"bad scenario key {dotted!r}: {part!r} is not a field name "
-                         f"(with [i] indices)")
-    indices = []
-    for raw in re.findall(r"\[([^\]]*)\]", m.group(2)):
-        if not raw.strip().isdigit():
-            raise ValueError(f"bad scenario key {dotted!r}: [{raw}] is not an index "
-                             f"(0, 1, ...)")
-        indices.append(int(raw))
-    return m.group(1), indices
 
 
 def parse_override(text: str):
@@ -157,85 +154,6 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
 # ----------------------------------------------------------------------------------------
 # The diagram
 # ----------------------------------------------------------------------------------------
-@dc.dataclass
-class BuiltDiagram:
-    """A scenario's diagram and what the runner needs from it (made by
-    :func:`vbdrake.scenario.build.build`, which keeps the whole :class:`~vbdrake.scenario.build.
-    Assembly` in ``assembly``).
-
-    ``loggers`` must hold the standard ones of :func:`standard_loggers` (com, zmp,
-    com_ref, yaw, phase, left, right, ref, push); the hooks add the components' outputs:
-    ``extra_columns(context) -> {column: array}`` (same length as the logs),
-    ``extra_metrics(table, context) -> dict`` and ``after_run(out_dir, table, context)``
-    (extra files and plots).
-    """
-
-    diagram: object
-    generator: object  # the WalkingPatternGenerator
-    plant: object  # has a ``com_state`` output port (the station)
-    loggers: dict
-    extra_columns: object = None
-    extra_metrics: object = None
-    after_run: object = None
-    initialize: object = None  # initialize(root_context): set the initial state
-    systems: dict = dc.field(default_factory=dict)
-    # whether the scenario's reference_velocity source drives the generator (metrics.json's
-    # reference_velocity is null when another system -- a servo, the planner -- does)
-    reference_connected: bool = True
-    assembly: object = None
-    # points (x, y) the walk is expected to pass, start first, for the replay's camera
-    # (viz.meshcat_walking.frame_walk); None: the scenario's commanded_path()
-    view_path: object = None
-
-
-def zoh_source(times, values):
-    """A TrajectorySource holding ``values[i]`` from ``times[i]`` on."""
-    times = list(times)
-    values = [np.asarray(v, float) for v in values]
-    if len(times) == 1:
-        times = [times[0], times[0] + 1.0]
-        values = [values[0], values[0]]
-    else:
-        times = times + [times[-1] + 1.0]
-        values = values + [values[-1]]
-    traj = PiecewisePolynomial.ZeroOrderHold(times, np.column_stack(values))
-    return TrajectorySource(traj)
-
-
-def push_schedule(scenario: Scenario):
-    times, forces = [0.0], [np.zeros(2)]
-    for p in sorted(scenario.pushes, key=lambda p: p.t):
-        times += [p.t, p.t + p.duration]
-        forces += [np.array(p.force, float), np.zeros(2)]
-    # Merge duplicate times (a push at t = 0).
-    out_t, out_f = [], []
-    for t, f in zip(times, forces):
-        if out_t and abs(t - out_t[-1]) < 1e-12:
-            out_f[-1] = f
-        else:
-            out_t.append(t); out_f.append(f)
-    return out_t, out_f
-
-
-def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push_port,
-                     **more) -> dict:
-    """The loggers :func:`trajectory_table` reads (every kind provides them), plus ``more``
-    (name -> output port), all at the control rate."""
-    ports = {"com": com_port, "zmp": zmp_port, "com_ref": gen.GetOutputPort("com_reference"),
-             "yaw": gen.GetOutputPort("trunk_yaw"), "phase": gen.GetOutputPort("support_phase"),
-             "left": gen.GetOutputPort("left_foot_pose"),
-             "right": gen.GetOutputPort("right_foot_pose"), "ref": ref_port, "push": push_port,
-             **more}
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, dt)
-        loggers[name].set_name(f"log_{name}")
-    return loggers
-
-
-# ----------------------------------------------------------------------------------------
-# Running and writing results
-# ----------------------------------------------------------------------------------------
 TRAJECTORY_COLUMNS = [
     "t", "com_x", "com_y", "com_z", "comd_x", "comd_y", "comdd_x", "comdd_y", "zmp_x", "zmp_y",
     "yaw", "support", "ref_vx", "ref_vy", "ref_wz", "push_x", "push_y", "com_ref_x", "com_ref_y",
@@ -299,20 +217,6 @@ def steady_window(scenario: Scenario) -> tuple[float, float]:
     return math.nan, math.nan
 
 
-def mean_velocity(table, t0: float, t1: float) -> list[float]:
-    t = table["t"]
-    sel = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
-    if not np.any(sel):
-        return [math.nan] * 3
-    yaw = table["yaw"][sel]
-    vx, vy = table["comd_x"][sel], table["comd_y"][sel]
-    c, s = np.cos(yaw), np.sin(yaw)
-    yaw_all = np.unwrap(table["yaw"])
-    i0, i1 = np.nonzero(sel)[0][[0, -1]]
-    wz = (yaw_all[i1] - yaw_all[i0]) / (t[i1] - t[i0]) if i1 > i0 else math.nan
-    return [float(np.mean(c * vx + s * vy)), float(np.mean(-s * vx + c * vy)), float(wz)]
-
-
 def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
                     reference_connected: bool = True) -> dict:
     from vbdrake.locomotion.support import trajectory_zmp_margins
@@ -366,15 +270,6 @@ def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
 # The run's status, metrics.json and its folder
 # ----------------------------------------------------------------------------------------
 # A run's status, from best to worst (the worst of its sub-runs for a comparison).
-STATUSES = ("ok", "failed", "fell", "interrupted", "error")
-
-
-def worst_status(statuses) -> str:
-    """The worst of ``statuses`` in :data:`STATUSES` order (an unknown one counts as error)."""
-    return max((s if s in STATUSES else "error" for s in statuses), key=STATUSES.index,
-               default="ok")
-
-
 def run_status(metrics: dict) -> str:
     """``fell`` if the robot fell; ``failed`` if a controller failed (``qp_failures``,
     ``wbc_failures`` or any other ``*_failures`` count above 0); else ``ok``; or a worse status
@@ -730,7 +625,7 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
     from vbdrake.viz import plots as vplots
 
     for component in components_of(scenario):  # one may run several diagrams (a comparison)
-        result = component.run(scenario, out, meshcat=meshcat, realtime=realtime,
+        result = component.run(out, run_scenario, meshcat=meshcat, realtime=realtime,
                                progress=progress, plots=plots)
         if result is not None:
             return result

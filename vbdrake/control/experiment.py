@@ -208,7 +208,7 @@ def humanoid_metrics(scenario, table, context, built) -> dict:
     if scenario.pushes:
         # Recovered: no fall, no controller failure, the walk back on the command (the
         # reduced model's ZMP-margin criterion does not apply to a measured CoP).
-        from vbdrake.scenarios import mean_velocity
+        from vbdrake.scenario.build import mean_velocity
 
         p = scenario.walking
         last = max(q.t + q.duration for q in scenario.pushes)

@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake.scenario.schema import Humanoid, Scenario, Velocity
 
@@ -71,9 +72,10 @@ class Component:
         when this component drives the walk (None: the scenario's commanded path)."""
         return None
 
-    def run(self, runner, out, **kw):
-        """A component that runs several diagrams (a comparison) returns its merged metrics;
-        None: the ordinary run."""
+    def run(self, out, run_scenario, **kw):
+        """A component that runs several diagrams (a comparison: ``run_scenario(scenario,
+        out_dir, **kw)`` each, the runner's) returns their merged metrics; None: the ordinary
+        run."""
         return None
 
 
@@ -134,8 +136,6 @@ def component_of(item, scenario):
 def build(scenario: Scenario, meshcat=None):
     """The scenario's diagram as a :class:`~vbdrake.scenarios.BuiltDiagram` (the runner's
     view of an :class:`Assembly`)."""
-    from vbdrake.scenarios import BuiltDiagram
-
     asm = assemble(scenario, meshcat)
     comps = asm.components
 
@@ -206,8 +206,6 @@ def assemble(scenario: Scenario, meshcat=None) -> Assembly:
     for c in comps[1:]:
         c.add(asm)
     if not drivers:  # a coupled visual servo walks on its visual term: a zero reference
-        from vbdrake.scenarios import zoh_source
-
         asm.reference = asm.builder.AddNamedSystem("reference_velocity",
                                                    zoh_source([0.0], [np.zeros(3)]))
         asm.builder.Connect(asm.reference.get_output_port(),
@@ -222,6 +220,108 @@ def assemble(scenario: Scenario, meshcat=None) -> Assembly:
     asm.diagram.set_name(f"vbdrake_{scenario.name or 'scenario'}")
     asm.builder = None
     return asm
+
+
+@dc.dataclass
+class BuiltDiagram:
+    """A scenario's diagram and what the runner needs from it (made by
+    :func:`vbdrake.scenario.build.build`, which keeps the whole :class:`~vbdrake.scenario.build.
+    Assembly` in ``assembly``).
+
+    ``loggers`` must hold the standard ones of :func:`standard_loggers` (com, zmp,
+    com_ref, yaw, phase, left, right, ref, push); the hooks add the components' outputs:
+    ``extra_columns(context) -> {column: array}`` (same length as the logs),
+    ``extra_metrics(table, context) -> dict`` and ``after_run(out_dir, table, context)``
+    (extra files and plots).
+    """
+
+    diagram: object
+    generator: object  # the WalkingPatternGenerator
+    plant: object  # has a ``com_state`` output port (the station)
+    loggers: dict
+    extra_columns: object = None
+    extra_metrics: object = None
+    after_run: object = None
+    initialize: object = None  # initialize(root_context): set the initial state
+    systems: dict = dc.field(default_factory=dict)
+    # whether the scenario's reference_velocity source drives the generator (metrics.json's
+    # reference_velocity is null when another system -- a servo, the planner -- does)
+    reference_connected: bool = True
+    assembly: object = None
+    # points (x, y) the walk is expected to pass, start first, for the replay's camera
+    # (viz.meshcat_walking.frame_walk); None: the scenario's commanded_path()
+    view_path: object = None
+
+
+def zoh_source(times, values):
+    """A TrajectorySource holding ``values[i]`` from ``times[i]`` on."""
+    times = list(times)
+    values = [np.asarray(v, float) for v in values]
+    if len(times) == 1:
+        times = [times[0], times[0] + 1.0]
+        values = [values[0], values[0]]
+    else:
+        times = times + [times[-1] + 1.0]
+        values = values + [values[-1]]
+    traj = PiecewisePolynomial.ZeroOrderHold(times, np.column_stack(values))
+    return TrajectorySource(traj)
+
+
+def push_schedule(scenario: Scenario):
+    times, forces = [0.0], [np.zeros(2)]
+    for p in sorted(scenario.pushes, key=lambda p: p.t):
+        times += [p.t, p.t + p.duration]
+        forces += [np.array(p.force, float), np.zeros(2)]
+    # Merge duplicate times (a push at t = 0).
+    out_t, out_f = [], []
+    for t, f in zip(times, forces):
+        if out_t and abs(t - out_t[-1]) < 1e-12:
+            out_f[-1] = f
+        else:
+            out_t.append(t); out_f.append(f)
+    return out_t, out_f
+
+
+def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push_port,
+                     **more) -> dict:
+    """The loggers :func:`trajectory_table` reads (every kind provides them), plus ``more``
+    (name -> output port), all at the control rate."""
+    ports = {"com": com_port, "zmp": zmp_port, "com_ref": gen.GetOutputPort("com_reference"),
+             "yaw": gen.GetOutputPort("trunk_yaw"), "phase": gen.GetOutputPort("support_phase"),
+             "left": gen.GetOutputPort("left_foot_pose"),
+             "right": gen.GetOutputPort("right_foot_pose"), "ref": ref_port, "push": push_port,
+             **more}
+    loggers = {}
+    for name, port in ports.items():
+        loggers[name] = LogVectorOutput(port, builder, dt)
+        loggers[name].set_name(f"log_{name}")
+    return loggers
+
+
+# ----------------------------------------------------------------------------------------
+# Running and writing results
+# ----------------------------------------------------------------------------------------
+def mean_velocity(table, t0: float, t1: float) -> list[float]:
+    t = table["t"]
+    sel = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+    if not np.any(sel):
+        return [math.nan] * 3
+    yaw = table["yaw"][sel]
+    vx, vy = table["comd_x"][sel], table["comd_y"][sel]
+    c, s = np.cos(yaw), np.sin(yaw)
+    yaw_all = np.unwrap(table["yaw"])
+    i0, i1 = np.nonzero(sel)[0][[0, -1]]
+    wz = (yaw_all[i1] - yaw_all[i0]) / (t[i1] - t[i0]) if i1 > i0 else math.nan
+    return [float(np.mean(c * vx + s * vy)), float(np.mean(-s * vx + c * vy)), float(wz)]
+
+
+STATUSES = ("ok", "failed", "fell", "interrupted", "error")
+
+
+def worst_status(statuses) -> str:
+    """The worst of ``statuses`` in :data:`STATUSES` order (how a run ended, best first) (an unknown one counts as error)."""
+    return max((s if s in STATUSES else "error" for s in statuses), key=STATUSES.index,
+               default="ok")
 
 
 def command_schedule(task: Velocity) -> list[tuple[float, np.ndarray]]:

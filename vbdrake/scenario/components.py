@@ -62,7 +62,7 @@ class ReducedRobot(Component):
                                   head_mount=head_mount, add_scene=add_scene, occluder=occluder)
 
     def connect(self, asm):
-        from vbdrake.scenarios import push_schedule, zoh_source
+        from vbdrake.scenario.build import push_schedule, zoh_source
 
         b, gen, st = asm.builder, asm.generator, asm.station_system
         pt, pf = push_schedule(self.scenario)
@@ -74,7 +74,7 @@ class ReducedRobot(Component):
             b.Connect(gen.GetOutputPort("trunk_yaw"), st.GetInputPort("trunk_yaw"))
 
     def add_loggers(self, asm):
-        from vbdrake.scenarios import standard_loggers
+        from vbdrake.scenario.build import standard_loggers
 
         asm.loggers.update(standard_loggers(
             asm.builder, self.scenario.control_period, asm.port("com_state"), asm.port("zmp"),
@@ -151,7 +151,7 @@ class HumanoidRobot(Component):
         return station
 
     def connect(self, asm):
-        from vbdrake.scenarios import push_schedule, zoh_source
+        from vbdrake.scenario.build import push_schedule, zoh_source
 
         b, gen, st = asm.builder, asm.generator, asm.station_system
         pt, pf = push_schedule(self.scenario)
@@ -170,7 +170,7 @@ class HumanoidRobot(Component):
             asm.systems["stubs"] = stubs
 
     def add_loggers(self, asm):
-        from vbdrake.scenarios import standard_loggers
+        from vbdrake.scenario.build import standard_loggers
 
         out = asm.port
         asm.loggers.update(standard_loggers(
@@ -230,7 +230,7 @@ class VelocityTask(Component):
         return [VelocityPiece()]
 
     def add(self, asm):
-        from vbdrake.scenarios import zoh_source
+        from vbdrake.scenario.build import zoh_source
 
         sched = command_schedule(self.config)
         asm.reference = asm.builder.AddNamedSystem(

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import re
 import typing
 
 from vbdrake.scenario import schema as S
@@ -135,8 +136,6 @@ def field_types(schema) -> dict:
 def check_path(data: dict, dotted: str) -> None:
     """Raise ValueError if ``dotted`` names no field of the scenario schema (union members by
     the data's tags; a field that is not a list indexed)."""
-    from vbdrake.scenarios import key_part
-
     node, raw = S.Scenario, data
     parts = dotted.split(".")
     for i, part in enumerate(parts):
@@ -160,8 +159,6 @@ def check_path(data: dict, dotted: str) -> None:
 def field_type(data: dict, dotted: str):
     """The schema type of the field ``dotted`` names (checked by :func:`check_path`; union
     members by the data's tags)."""
-    from vbdrake.scenarios import key_part
-
     node, raw = S.Scenario, data
     for part in dotted.split("."):
         base, indices = key_part(dotted, part)
@@ -200,8 +197,6 @@ def set_path(data: dict, dotted: str, value) -> None:
     """Set ``dotted`` (checked by :func:`check_path`) to ``value`` in the scenario's YAML data;
     a field the data leaves out starts from its default. Raises ValueError for an index out of
     range (naming the list and its length)."""
-    from vbdrake.scenarios import key_part
-
     steps = []
     for part in dotted.split("."):
         base, indices = key_part(dotted, part)
@@ -239,6 +234,21 @@ def set_path(data: dict, dotted: str, value) -> None:
             args = typing.get_args(node_schema)
             node_schema = args[0] if args else None
             node = node[k]
+
+
+def key_part(dotted: str, part: str) -> tuple[str, list[int]]:
+    """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
+    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
+    if not m:
+        raise ValueError(f"bad scenario key {dotted!r}: {part!r} is not a field name "
+                         f"(with [i] indices)")
+    indices = []
+    for raw in re.findall(r"\[([^\]]*)\]", m.group(2)):
+        if not raw.strip().isdigit():
+            raise ValueError(f"bad scenario key {dotted!r}: [{raw}] is not an index "
+                             f"(0, 1, ...)")
+        indices.append(int(raw))
+    return m.group(1), indices
 
 
 # ----------------------------------------------------------------------------------------

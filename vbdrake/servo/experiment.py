@@ -233,14 +233,14 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
     }
 
 
-def run_comparison(scenario, servo, out_dir, **kw) -> dict:
+def run_comparison(scenario, servo, out_dir, run_scenario, **kw) -> dict:
     """``scheme: compare``: the coupled and the decoupled scheme on the same set-up, each into
     its own folder, and their metrics side by side (the runner writes them to metrics.json):
     ``status`` is the worst of the two runs' (``vbdrake.scenarios.STATUSES``), ``fell``
-    whether either fell, ``qp_failures`` their sum."""
+    whether either fell, ``qp_failures`` their sum. ``run_scenario``: the runner's."""
     import dataclasses as dc
 
-    from vbdrake.scenarios import run_scenario, worst_status
+    from vbdrake.scenario.build import worst_status
 
     out = Path(out_dir)
     merged = {"scenario": scenario.name}

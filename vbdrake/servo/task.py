@@ -193,9 +193,9 @@ class ServoTask(Component):
                       self.marker.camera_model(),
                       title=f"{self.scenario.name}: visual features ({robot})")
 
-    def run(self, scenario, out, **kw):
+    def run(self, out, run_scenario, **kw):
         if self.config.scheme != "compare":
             return None
         from vbdrake.servo.experiment import run_comparison
 
-        return run_comparison(scenario, self.config, out, **kw)
+        return run_comparison(self.scenario, self.config, out, run_scenario, **kw)
