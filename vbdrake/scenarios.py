@@ -24,12 +24,13 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
 from vbdrake.scenario.load import check_path, normalize_tags, resolve_key, set_path, validate
 from vbdrake.scenario.schema import Push, Scenario, VelocityCommand  # noqa: F401 (the schema)
+from vbdrake.values import log_output
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
 
@@ -220,17 +221,14 @@ def push_schedule(scenario: Scenario):
 def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push_port,
                      **more) -> dict:
     """The loggers :func:`trajectory_table` reads (every kind provides them), plus ``more``
-    (name -> output port), all at the control rate."""
+    (name -> output port), all at the control rate (:func:`vbdrake.values.log_output`: typed
+    ports are logged as their named vectors)."""
     ports = {"com": com_port, "zmp": zmp_port, "com_ref": gen.GetOutputPort("com_reference"),
              "yaw": gen.GetOutputPort("trunk_yaw"), "phase": gen.GetOutputPort("support_phase"),
              "left": gen.GetOutputPort("left_foot_pose"),
              "right": gen.GetOutputPort("right_foot_pose"), "ref": ref_port, "push": push_port,
              **more}
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, dt)
-        loggers[name].set_name(f"log_{name}")
-    return loggers
+    return {name: log_output(port, builder, dt, name) for name, port in ports.items()}
 
 
 # ----------------------------------------------------------------------------------------

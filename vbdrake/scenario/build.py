@@ -22,9 +22,9 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
 from vbdrake.scenario.schema import Humanoid, Scenario, Velocity
+from vbdrake.values import log_output
 
 
 class Component:
@@ -111,10 +111,10 @@ class Assembly:
     def log(self, name: str, port, period: float | None = None):
         """Log ``port``: at the control rate as ``loggers[name]`` (a column source of
         trajectory.csv, as long as the other logs), at another ``period`` as
-        ``systems[name + "_log"]``."""
+        ``systems[name + "_log"]``. A typed port is logged as its named vector
+        (:func:`vbdrake.values.log_output`)."""
         dt = self.scenario.control_period
-        logger = LogVectorOutput(port, self.builder, period or dt)
-        logger.set_name(f"log_{name}")
+        logger = log_output(port, self.builder, period or dt, name)
         if period is None or abs(period - dt) < 1e-12:
             self.loggers[name] = logger
         else:

@@ -1,0 +1,55 @@
+"""Typed values on ports (vbdrake.values): their named vectors, and their logging through a
+VectorLogSink."""
+
+import copy
+
+import numpy as np
+import pytest
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+from vbdrake.values import (
+    POSE_VECTOR_NAMES,
+    AsNamedVector,
+    log_output,
+    pose_as_vector,
+    pose_from_vector,
+    vector_names,
+)
+
+
+def test_a_pose_is_logged_as_its_named_vector_row_by_row():
+    X = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [1.0, 2.0, 3.0])
+    v = pose_as_vector(X)
+    assert len(v) == len(POSE_VECTOR_NAMES) == 12
+    np.testing.assert_array_equal(v.reshape(3, 4), X.GetAsMatrix34())
+    assert v[POSE_VECTOR_NAMES.index("py")] == 2.0
+    np.testing.assert_array_equal(pose_from_vector(v).GetAsMatrix34(), X.GetAsMatrix34())
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantValueSource(Value(X)))
+    log = log_output(src.get_output_port(), b, 0.1, "pose")
+    vec = b.AddSystem(ConstantVectorSource([1.0, 2.0]))
+    log_vec = log_output(vec.get_output_port(), b, 0.1, "vec")
+    d = b.Build()
+    assert log.get_name() == "log_pose" and log_vec.get_name() == "log_vec"
+    adapter = d.GetSubsystemByName("log_pose_vector")
+    assert isinstance(adapter, AsNamedVector) and adapter.names == POSE_VECTOR_NAMES
+    sim = Simulator(d)
+    sim.AdvanceTo(0.35)  # samples at 0, 0.1, 0.2, 0.3
+    data = log.FindLog(sim.get_context()).data()
+    assert data.shape == (12, 4)
+    np.testing.assert_array_equal(data, np.tile(v[:, None], (1, 4)))
+    np.testing.assert_array_equal(log_vec.FindLog(sim.get_context()).data()[:, -1], [1.0, 2.0])
+
+
+def test_a_value_without_a_named_vector_is_refused():
+    with pytest.raises(TypeError, match="has no named vector"):
+        vector_names(object())
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantValueSource(Value[object]("text")))
+    with pytest.raises(TypeError, match="str has no named vector"):
+        log_output(src.get_output_port(), b, 0.1)
+
