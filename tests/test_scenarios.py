@@ -252,15 +252,15 @@ def test_generator_ports_follow_the_gait():
         support = gen.GetOutputPort("support_foot_pose").Eval(ctx)
         swing = gen.GetOutputPort("swing_foot_reference").Eval(ctx)
         plan = gen.GetOutputPort("footsteps").Eval(ctx)
-        if phase[0] in (1.0, 2.0):  # single support: the swing foot is the other one
+        if phase.phase == "single":  # single support: the swing foot is the other one
             seen_single = True
-            side = "left" if phase[0] == 1.0 else "right"
+            side = phase.support_side
             stance = gen.GetOutputPort(f"{side}_foot_pose").Eval(ctx)
             np.testing.assert_allclose(support, stance)
             assert support[2] == 0.0
-            assert swing[0] == (2.0 if side == "left" else 1.0)
+            assert swing.side == ("right" if side == "left" else "left") == phase.swing_side
             if plan.swing is not None:  # None only at the lift-off instant, before its update
                 assert plan.swing[0] != side
                 assert plan.swing[1] <= t <= plan.swing[2] + 1e-9
-            assert swing[3] >= 0.0  # the swing foot is not below the ground
+            assert swing.pose[2] >= 0.0  # the swing foot is not below the ground
     assert seen_single

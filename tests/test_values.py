@@ -53,3 +53,15 @@ def test_a_value_without_a_named_vector_is_refused():
     with pytest.raises(TypeError, match="str has no named vector"):
         log_output(src.get_output_port(), b, 0.1)
 
+
+
+def test_typed_values_are_frozen_and_shared_by_copies():
+    from vbdrake.locomotion.systems import SwingFootReference
+
+    ref = SwingFootReference("left", [1, 2, 3, 4], np.zeros(4), np.zeros(4))
+    with pytest.raises(ValueError):
+        ref.pose[0] = 5.0  # read only
+    with pytest.raises(AttributeError):
+        ref.side = "right"  # frozen
+    assert copy.deepcopy(ref) is ref
+    assert SwingFootReference.from_vector(ref.as_vector()) == ref

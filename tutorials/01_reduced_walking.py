@@ -44,8 +44,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogVectorOutput
 
 from vbdrake.locomotion.support import sole_polygon, support_polygon, zmp_margin
-from vbdrake.locomotion.systems import PHASE_CODES, CartTablePlant, WalkingPatternGenerator
+from vbdrake.locomotion.systems import (
+    PHASE_CODES,
+    CartTablePlant,
+    SupportPhase,
+    WalkingPatternGenerator,
+)
 from vbdrake.parameters import WalkingParameters
+from vbdrake.values import log_output
 from vbdrake.viz.meshcat_walking import WalkingMeshcatVisualizer, save_replay
 
 SHORT = os.environ.get("VBDRAKE_TUTORIAL_SHORT", "") == "1"
@@ -102,8 +108,11 @@ reference = builder.AddNamedSystem("reference_velocity",
 #
 # Ports: inputs `reference_velocity` (3) and `com_state` (9, the measured CoM position,
 # velocity and acceleration: closed loop); outputs `com_reference`, `zmp_reference`,
-# `trunk_yaw`, `support_phase`, the two foot poses, the swing foot reference, and
-# `footsteps`, an *abstract* port holding a `FootstepPlan` (Python objects, not a vector).
+# `trunk_yaw`, the two foot poses (vectors), and three *abstract* ports holding Python
+# objects: `support_phase` (a `SupportPhase`: double or single support, the support side,
+# the time in the phase, its duration, the gait cycle), `swing_foot_reference` (a
+# `SwingFootReference`: the swinging side, its pose, velocity and acceleration) and
+# `footsteps` (a `FootstepPlan`).
 
 # %%
 generator = builder.AddNamedSystem("pattern_generator", WalkingPatternGenerator(params))
@@ -172,15 +181,18 @@ builder.Connect(generator.GetOutputPort("right_foot_pose"),
 #
 # `LogVectorOutput(port, builder, period)` adds a `VectorLogSink` that samples a vector
 # output port every `period` seconds; after the run, `logger.FindLog(context)` holds the
-# sample times and the data (one column per sample).
+# sample times and the data (one column per sample). A `VectorLogSink` logs vectors only:
+# `vbdrake.values.log_output` logs the typed `support_phase` through a small adapter system
+# that turns each `SupportPhase` into its *named vector* (`SupportPhase.VECTOR_NAMES`:
+# support code, time in phase, duration, cycle), into an ordinary `VectorLogSink`.
 
 # %%
 loggers = {
     "com": LogVectorOutput(plant.GetOutputPort("com_state"), builder, CONTROL_PERIOD),
     "zmp": LogVectorOutput(plant.GetOutputPort("zmp"), builder, CONTROL_PERIOD),
     "yaw": LogVectorOutput(generator.GetOutputPort("trunk_yaw"), builder, CONTROL_PERIOD),
-    "phase": LogVectorOutput(generator.GetOutputPort("support_phase"), builder,
-                             CONTROL_PERIOD),
+    "phase": log_output(generator.GetOutputPort("support_phase"), builder, CONTROL_PERIOD,
+                        "phase"),
     "left": LogVectorOutput(generator.GetOutputPort("left_foot_pose"), builder,
                             CONTROL_PERIOD),
     "right": LogVectorOutput(generator.GetOutputPort("right_foot_pose"), builder,
@@ -245,7 +257,7 @@ v_WCoM = data["com"][3:5].T  # (n, 2) CoM velocity in world
 zmp = data["zmp"].T  # (n, 2)
 yaw = data["yaw"][0]
 phase_names = {code: name for name, code in PHASE_CODES.items()}
-support = [phase_names[round(code)] for code in data["phase"][0]]
+support = [phase_names[round(code)] for code in data["phase"][SupportPhase.index("support")]]
 
 generator_context = generator.GetMyContextFromRoot(context)
 plan = generator.GetOutputPort("footsteps").Eval(generator_context)

@@ -239,10 +239,12 @@ TRAJECTORY_COLUMNS = [
     "yaw", "support", "ref_vx", "ref_vy", "ref_wz", "push_x", "push_y", "com_ref_x", "com_ref_y",
     "left_x", "left_y", "left_z", "left_yaw", "right_x", "right_y", "right_z", "right_yaw",
 ]
-SUPPORT_NAMES = {0: "double", 1: "left", 2: "right"}
+SUPPORT_NAMES = {0: "double", 1: "left", 2: "right"}  # SupportPhase's support codes
 
 
 def trajectory_table(rd: BuiltDiagram, context) -> dict[str, np.ndarray]:
+    from vbdrake.locomotion.systems import SupportPhase
+
     logs = {k: lg.FindLog(context) for k, lg in rd.loggers.items()}
     t = logs["com"].sample_times()
     d = {k: logs[k].data() for k in logs}
@@ -252,7 +254,8 @@ def trajectory_table(rd: BuiltDiagram, context) -> dict[str, np.ndarray]:
         "t": t[:n], "com_x": c[0], "com_y": c[1], "com_z": c[2], "comd_x": c[3], "comd_y": c[4],
         "comdd_x": c[6], "comdd_y": c[7], "zmp_x": d["zmp"][0, :n], "zmp_y": d["zmp"][1, :n],
         "yaw": d["yaw"][0, :n],
-        "support": np.array([SUPPORT_NAMES[int(round(v))] for v in d["phase"][0, :n]]),
+        "support": np.array([SUPPORT_NAMES[int(round(v))]
+                             for v in d["phase"][SupportPhase.index("support"), :n]]),
         "ref_vx": d["ref"][0, :n], "ref_vy": d["ref"][1, :n], "ref_wz": d["ref"][2, :n],
         "push_x": d["push"][0, :n], "push_y": d["push"][1, :n],
         "com_ref_x": d["com_ref"][0, :n], "com_ref_y": d["com_ref"][1, :n],

@@ -21,9 +21,10 @@ Inputs (exported):
 
 - reduced: ``zmp_reference`` (2), ``trunk_yaw`` (3, the head's yaw; cameras only),
   ``applied_force`` (2, N on the CoM, world; optional);
-- humanoid: ``com_reference`` (9), ``trunk_yaw`` (3), ``support_phase`` (4),
-  ``swing_foot_reference`` (13), ``foot_tilts`` (4), ``applied_force`` (2, N on the pelvis,
-  world; optional).
+- humanoid: ``com_reference`` (9), ``trunk_yaw`` (3), ``support_phase`` (a
+  :class:`~vbdrake.locomotion.systems.SupportPhase`), ``swing_foot_reference`` (a
+  :class:`~vbdrake.locomotion.systems.SwingFootReference`), ``foot_tilts`` (4),
+  ``applied_force`` (2, N on the pelvis, world; optional).
 
 Outputs (exported): ``com_state`` (9: the cart-table's state; the humanoid's estimated CoM),
 ``zmp`` (2: the ZMP applied; the humanoid's measured CoP), ``query_object`` (with a

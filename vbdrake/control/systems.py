@@ -5,15 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.common.value import AbstractValue, Value
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from vbdrake.control import humanoid_model as hm
 from vbdrake.control.wbc import FootContact, WbcGains, WbcReferences, WholeBodyQp
+from vbdrake.locomotion.systems import SupportPhase, SwingFootReference
 from vbdrake.parameters import FootGeometry
-
-SIDE_OF_CODE = {1.0: "left", 2.0: "right"}
-BOTH = ("left", "right")
 
 
 def sole_contact_points(foot: FootGeometry) -> np.ndarray:
@@ -45,7 +43,9 @@ class WholeBodyController(LeafSystem):
         output_ports:
         - actuation
 
-    ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
+    ``support_phase``: a :class:`~vbdrake.locomotion.systems.SupportPhase`;
+    ``swing_foot_reference``: a :class:`~vbdrake.locomotion.systems.SwingFootReference` (the
+    generator's outputs of the same names). ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
     generator's output of the same name): the orientation the swing sole turns to, to land
     flat on tilted ground; unconnected, the swing sole is held level.
     """
@@ -71,11 +71,14 @@ class WholeBodyController(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
         self._com_port = self.DeclareVectorInputPort("com_reference", 9)
         self._yaw_port = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._phase_port = self.DeclareVectorInputPort("support_phase", 4)
-        self._swing_port = self.DeclareVectorInputPort("swing_foot_reference", 13)
+        self._phase_port = self.DeclareAbstractInputPort(
+            "support_phase", Value[object](SupportPhase.standing()))
+        self._swing_port = self.DeclareAbstractInputPort(
+            "swing_foot_reference", Value[object](SwingFootReference.none()))
         self._force_port = self.DeclareVectorInputPort("foot_normal_forces", 2)
         self._tilt_port = self.DeclareVectorInputPort("foot_tilts", 4)
-        # State: actuation (nu); early-contact flags (2) and the phase code at the flag (1).
+        # State: actuation (nu); early-contact flags (2) and the phase at the flag (1: its
+        # SupportPhase.support_code).
         self._u_index = self.DeclareDiscreteState(np.zeros(nu))
         self._flags_index = self.DeclareDiscreteState(np.zeros(3))
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
@@ -94,31 +97,32 @@ class WholeBodyController(LeafSystem):
         x = self._state_port.Eval(context)
         nq = self._nq
         q, v = x[:nq], x[nq:]
-        phase = self._phase_port.Eval(context)
+        phase: SupportPhase = self._phase_port.Eval(context)
         held = context.get_discrete_state(self._flags_index).get_value()
         s = held.copy()
         flags, flag_phase = s[0:2], s[2]
-        code = float(phase[0])
+        code = phase.support_code
         if code != flag_phase:
             flags[:] = 0.0
-        stance = BOTH if code == 0.0 else (SIDE_OF_CODE[code],)
+        stance = phase.stance
         swing = {}
-        if code != 0.0:
-            side = "right" if code == 1.0 else "left"
+        if phase.phase == "single":
+            side = phase.swing_side
             idx = 0 if side == "left" else 1
             # The measured forces matter only in the second half of the single support,
             # before the flag is set: evaluated then only.
-            if (flags[idx] == 0.0 and phase[2] > 0 and phase[1] > 0.5 * phase[2]
+            if (flags[idx] == 0.0 and phase.duration > 0
+                    and phase.time_in_phase > 0.5 * phase.duration
                     and self._force_port.HasValue(context)):
                 fn = self._force_port.Eval(context)
                 if fn[idx] > self.early_contact_force:
                     flags[idx] = 1.0
                     self.early_contacts += 1
             if flags[idx] == 1.0:
-                stance = BOTH
+                stance = hm.SIDES
             else:
-                sref = self._swing_port.Eval(context)
-                swing[side] = (sref[1:5], sref[5:9], sref[9:13])
+                sref: SwingFootReference = self._swing_port.Eval(context)
+                swing[side] = (sref.pose, sref.velocity, sref.acceleration)
         tilt = None
         if swing and self._tilt_port.HasValue(context):
             t4 = self._tilt_port.Eval(context)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import dataclasses as dc
 import math
+from typing import ClassVar
 
 import numpy as np
 from pydrake.common.value import Value
@@ -33,9 +35,128 @@ from vbdrake.locomotion.pieces import (
 )
 from vbdrake.locomotion.terms import FootstepRegularizationTerm, JerkTerm, ZmpCentringTerm
 from vbdrake.parameters import WalkingParameters
+from vbdrake.values import NamedValue, frozen_array
 
+# The codes of the named vectors (logs only): SupportPhase's ``support``, SwingFootReference's
+# ``side``.
 PHASE_CODES = {"double": 0.0, "left": 1.0, "right": 2.0}
 SIDE_CODES = {None: 0.0, "left": 1.0, "right": 2.0}
+SIDES = ("left", "right")
+
+
+@dc.dataclass(frozen=True, eq=False)
+class SupportPhase(NamedValue):
+    """The support phase at one time: the :class:`WalkingPatternGenerator`'s ``support_phase``.
+
+    - ``phase``: ``"double"`` or ``"single"`` support;
+    - ``support_side``: the stance foot in single support (``"left"`` / ``"right"``), None in
+      double support;
+    - ``time_in_phase`` (s) since the phase began; ``duration`` (s) of the phase, ``math.inf``
+      when open-ended (standing, until a command starts the gait);
+    - ``cycle``: the gait cycle (-1 before the first lift-off).
+
+    Named vector (logs): ``support`` (:data:`PHASE_CODES`: 0 double, 1 left, 2 right),
+    ``time_in_phase``, ``duration``, ``cycle``.
+    """
+
+    phase: str
+    support_side: str | None
+    time_in_phase: float
+    duration: float
+    cycle: int
+
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = ("support", "time_in_phase", "duration", "cycle")
+
+    def __post_init__(self):
+        if self.phase not in ("double", "single"):
+            raise ValueError(f"SupportPhase: phase 'double' or 'single', got {self.phase!r}")
+        if self.phase == "double" and self.support_side is not None:
+            raise ValueError(f"SupportPhase: double support has no support side, got "
+                             f"{self.support_side!r}")
+        if self.phase == "single" and self.support_side not in SIDES:
+            raise ValueError(f"SupportPhase: single support on 'left' or 'right', got "
+                             f"{self.support_side!r}")
+
+    @classmethod
+    def standing(cls) -> SupportPhase:
+        """Double support with no end, from t = 0 (the ports' model value)."""
+        return cls("double", None, 0.0, math.inf, -1)
+
+    @property
+    def stance(self) -> tuple[str, ...]:
+        """The feet on the ground: both in double support, the support foot in single."""
+        return SIDES if self.phase == "double" else (self.support_side,)
+
+    @property
+    def swing_side(self) -> str | None:
+        """The foot in the air: the other one in single support, None in double."""
+        if self.phase == "double":
+            return None
+        return "right" if self.support_side == "left" else "left"
+
+    @property
+    def is_standing(self) -> bool:
+        """Double support with no end: the robot stands until a command."""
+        return self.phase == "double" and not math.isfinite(self.duration)
+
+    @property
+    def support_code(self) -> float:
+        """The named vector's ``support``: 0 double, 1 left, 2 right (:data:`PHASE_CODES`)."""
+        return PHASE_CODES["double" if self.phase == "double" else self.support_side]
+
+    def as_vector(self) -> np.ndarray:
+        return np.array([self.support_code, self.time_in_phase, self.duration,
+                         float(self.cycle)])
+
+    @classmethod
+    def from_vector(cls, v) -> SupportPhase:
+        side = {code: name for name, code in PHASE_CODES.items()}[float(v[0])]
+        return cls("double" if side == "double" else "single",
+                   None if side == "double" else side, float(v[1]), float(v[2]), int(v[3]))
+
+
+@dc.dataclass(frozen=True, eq=False)
+class SwingFootReference(NamedValue):
+    """The swing foot's reference at one time: the :class:`WalkingPatternGenerator`'s
+    ``swing_foot_reference``.
+
+    - ``side``: the swinging foot (``"left"`` / ``"right"``), None when no foot swings;
+    - ``pose`` (4,): x, y, z, yaw (world); ``velocity`` (4,), ``acceleration`` (4,): their
+      rates. All zero when no foot swings. Read-only arrays.
+
+    Named vector (logs): ``side`` (:data:`SIDE_CODES`: 0 none, 1 left, 2 right), then ``x``,
+    ``y``, ``z``, ``yaw``, their rates ``xd`` ... and accelerations ``xdd`` ...
+    """
+
+    side: str | None
+    pose: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = (
+        "side", "x", "y", "z", "yaw", "xd", "yd", "zd", "yawd", "xdd", "ydd", "zdd", "yawdd")
+
+    def __post_init__(self):
+        if self.side not in SIDE_CODES:
+            raise ValueError(f"SwingFootReference: side 'left', 'right' or None, got "
+                             f"{self.side!r}")
+        for name in ("pose", "velocity", "acceleration"):
+            object.__setattr__(self, name, frozen_array(getattr(self, name), (4,)))
+
+    @classmethod
+    def none(cls) -> SwingFootReference:
+        """No foot swings (the ports' model value)."""
+        return cls(None, np.zeros(4), np.zeros(4), np.zeros(4))
+
+    def as_vector(self) -> np.ndarray:
+        return np.concatenate([[SIDE_CODES[self.side]], self.pose, self.velocity,
+                               self.acceleration])
+
+    @classmethod
+    def from_vector(cls, v) -> SwingFootReference:
+        v = np.asarray(v, float)
+        side = {code: name for name, code in SIDE_CODES.items()}[float(v[0])]
+        return cls(side, v[1:5], v[5:9], v[9:13])
 
 
 class WalkingPatternGenerator(LeafSystem):
@@ -72,11 +193,11 @@ class WalkingPatternGenerator(LeafSystem):
       on its own plan.
     - ``com_reference`` (9): CoM position (z = com height), velocity, acceleration.
     - ``zmp_reference`` (2); ``trunk_yaw`` (3): yaw, rate, acceleration.
-    - ``support_phase`` (4): [0 double / 1 left / 2 right support, time in phase, phase
-      duration (-1 when open-ended), gait cycle].
+    - ``support_phase``: a :class:`SupportPhase` (double or single support, the support
+      side, the time in the phase, its duration, the gait cycle).
     - ``left_foot_pose``, ``right_foot_pose`` (4): x, y, z, yaw now (the swing foot moving).
-    - ``swing_foot_reference`` (13): [side 0 none / 1 left / 2 right, pose (4), velocity (4),
-      acceleration (4)] with pose (x, y, z, yaw).
+    - ``swing_foot_reference``: a :class:`SwingFootReference` (the swinging side or None, its
+      pose (x, y, z, yaw), velocity and acceleration).
     - ``support_foot_pose`` (4): x, y, z, yaw of the foot carrying the ZMP: the stance foot in
       single support; in double support the foot that just landed (it carries the next
       single support), or the middle of both feet when standing.
@@ -131,14 +252,16 @@ class WalkingPatternGenerator(LeafSystem):
         self.DeclareVectorOutputPort("com_reference", 9, self._calc_com, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("zmp_reference", 2, self._calc_zmp, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("trunk_yaw", 3, self._calc_yaw, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("support_phase", 4, self._calc_phase,
-                                     prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "support_phase", lambda: Value[object](SupportPhase.standing()), self._calc_phase,
+            prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("left_foot_pose", 4, self._calc_left,
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("right_foot_pose", 4, self._calc_right,
                                      prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("swing_foot_reference", 13, self._calc_swing,
-                                     prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "swing_foot_reference", lambda: Value[object](SwingFootReference.none()),
+            self._calc_swing, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("support_foot_pose", 4, self._calc_support_pose,
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("foot_tilts", 4, self._calc_tilts, prerequisites_of_calc=deps)
@@ -266,9 +389,8 @@ class WalkingPatternGenerator(LeafSystem):
     def _calc_phase(self, context, out):
         r = self.references(context)
         st = self.generator_state(context)
-        code = PHASE_CODES["double" if r.phase == "double" else r.support_side]
-        dur = r.phase_duration if math.isfinite(r.phase_duration) else -1.0
-        out.SetFromVector([code, r.time_in_phase, dur, float(st.schedule.cycle_at(context.get_time()))])
+        out.set_value(SupportPhase(r.phase, r.support_side, r.time_in_phase, r.phase_duration,
+                                   st.schedule.cycle_at(context.get_time())))
 
     def _calc_left(self, context, out):
         out.SetFromVector(self.references(context).feet["left"])
@@ -278,11 +400,8 @@ class WalkingPatternGenerator(LeafSystem):
 
     def _calc_swing(self, context, out):
         r = self.references(context)
-        if r.swing is None:
-            out.SetFromVector(np.zeros(13))
-            return
-        side, pos, vel, acc = r.swing
-        out.SetFromVector(np.concatenate([[SIDE_CODES[side]], pos, vel, acc]))
+        out.set_value(SwingFootReference.none() if r.swing is None
+                      else SwingFootReference(*r.swing))
 
     def _calc_tilts(self, context, out):
         t = self.references(context).tilts

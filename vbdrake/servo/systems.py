@@ -20,6 +20,7 @@ from vbdrake.locomotion.constraints import (
 )
 from vbdrake.locomotion.gait import plan_state_at
 from vbdrake.locomotion.pieces import Contribution, Piece
+from vbdrake.locomotion.systems import SupportPhase
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
 from vbdrake.servo.model import (
@@ -251,8 +252,9 @@ class DecoupledVisualServo(LeafSystem):
     the last sway period (two steps); the law uses e - (I - E). The reference is held between
     updates, clipped to ``v_max`` (the walking speed limits, the same as the coupled scheme's);
     it is zero (stop) once the error is below the threshold or the target is lost. Stopped
-    (``support_phase`` standing, the CoM at rest) with the error above the threshold again,
-    it servos again from a fresh sway estimate.
+    (``support_phase``, the generator's :class:`~vbdrake.locomotion.systems.SupportPhase`,
+    standing; the CoM at rest) with the error above the threshold again, it servos again from a
+    fresh sway estimate.
 
     ``interaction``: the estimate L_e^ of eq. 4.3-4.5 (:func:`~vbdrake.servo.model.
     interaction_estimate`). ``desired`` (default), L at s* and the depths Z* seen from the
@@ -281,7 +283,8 @@ class DecoupledVisualServo(LeafSystem):
         self._features = self.DeclareVectorInputPort("features", 13)
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._phase = self.DeclareVectorInputPort("support_phase", 4)
+        self._phase = self.DeclareAbstractInputPort("support_phase",
+                                                    Value[object](SupportPhase.standing()))
         # State: v_ref (3), I (8), ring of the last n_sway I's (8 n), count, converged flag.
         self._n = 3 + 8 + 8 * self.n_sway + 2
         self._state = self.DeclareDiscreteState(np.zeros(self._n))
@@ -316,7 +319,7 @@ class DecoupledVisualServo(LeafSystem):
         if done and visible and np.linalg.norm(err) >= self.converged_error:
             c = self._com.Eval(context)
             ph = self._phase.Eval(context) if self._phase.HasValue(context) else None
-            standing = ph is not None and ph[0] == 0.0 and ph[2] < 0.0
+            standing = ph is not None and ph.is_standing
             if standing and math.hypot(c[3], c[4]) < 0.01:
                 x[:] = 0.0  # servo again: no reference, no sway integral, not converged
                 done, count = False, 0
