@@ -25,7 +25,7 @@ from vbdrake.locomotion.qp import PluggableQp
 from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import PlannerConfig
-from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
+from vbdrake.planning.systems import FieldLinearization, VectorFieldPiece
 from vbdrake.servo.model import camera_pose, image_bounds, project
 from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
@@ -81,9 +81,8 @@ def board_map():
 
 
 def field_vector():
-    vf = np.zeros(VECTOR_FIELD_SIZE)
-    vf[VF_THETA0], vf[VF_SIGN], vf[VF_SPEED] = FIELD_HEADING, 1.0, 0.2
-    return vf
+    return FieldLinearization(theta0=FIELD_HEADING, gradient=np.zeros(2), sign=1.0, lateral=0.0,
+                              region=0, speed=0.2)
 
 
 def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
@@ -107,7 +106,7 @@ def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
     ref = b.AddSystem(ConstantVectorSource([0.2, 0.0, 0.0]))  # walk (the field sets the speed)
     b.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
     if "vector_field" in pieces_on:
-        vf = b.AddSystem(ConstantVectorSource(field_vector()))
+        vf = b.AddSystem(ConstantValueSource(Value[object](field_vector())))
         b.Connect(vf.get_output_port(), gen.GetInputPort("vector_field"))
     if "visual" in pieces_on:
         feat = b.AddNamedSystem("features", PerfectFeatures())

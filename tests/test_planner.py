@@ -331,8 +331,10 @@ def _eval_vf(system, com_xy, yaw, t=0.0):
     if t > 0:
         sim.AdvanceTo(t)
     ctx = vf.GetMyContextFromRoot(sim.get_context())
-    return {name: np.array(vf.GetOutputPort(name).Eval(ctx))
-            for name in ("vector_field", "command", "localization", "status")}
+    out = {name: np.array(vf.GetOutputPort(name).Eval(ctx))
+           for name in ("command", "localization", "status")}
+    out["vector_field"] = vf.GetOutputPort("vector_field").Eval(ctx)  # a FieldLinearization
+    return out
 
 
 def test_vector_field_outputs_the_grid_linearization_at_the_com():
@@ -341,14 +343,15 @@ def test_vector_field_outputs_the_grid_linearization_at_the_com():
     s = grid().lookup(*q)
     out = _eval_vf(system, q, yaw=s.theta0)  # aligned: full speed
     vf = out["vector_field"]
-    np.testing.assert_allclose(vf[:3], [s.theta0, s.dtheta_dx, s.dtheta_dy], atol=1e-12)
-    assert (vf[3], vf[4], vf[5]) == (s.speed_sign, s.region, s.lateral)
-    assert vf[6] == pytest.approx(0.2)
+    np.testing.assert_allclose([vf.theta0, *vf.gradient], [s.theta0, s.dtheta_dx, s.dtheta_dy],
+                               atol=1e-12)
+    assert (vf.sign, vf.region, vf.lateral) == (s.speed_sign, s.region, s.lateral)
+    assert vf.speed == pytest.approx(0.2)
     np.testing.assert_allclose(out["localization"], [*q, s.theta0])
     assert out["command"][0] == pytest.approx(0.2 * s.speed_sign)
     # misaligned by more than align_stop: it turns in place (v = 0) but keeps stepping
     out = _eval_vf(_vf_system()[0], q, yaw=s.theta0 + 1.2)
-    assert out["vector_field"][6] == 0.0
+    assert out["vector_field"].speed == 0.0
     assert out["command"][2] < 0  # turning back towards theta0
 
 

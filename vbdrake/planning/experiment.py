@@ -163,18 +163,22 @@ def count_in_place_rotations(placed, turn: float = ROTATION_TURN,
 
 
 def planner_columns(built, logs, plan: PlannerPlan, context) -> dict:
+    from vbdrake.planning.systems import FieldLinearization
+
     com = built.loggers["com"].FindLog(context).data()
     yaw = built.loggers["yaw"].FindLog(context).data()
     n = min(com.shape[1], yaw.shape[1], *(lg.FindLog(context).data().shape[1]
                                           for lg in logs.values()))
     vf = logs["vector_field"].FindLog(context).data()[:, :n]
+    vf = dict(zip(FieldLinearization.VECTOR_NAMES, vf))  # the rows of its named vector
     loc = logs["localization"].FindLog(context).data()[:, :n]
     status = logs["status"].FindLog(context).data()[:, :n]
     return {
         "bearing": bearing(com[:2, :n].T, yaw[0, :n], plan.landmark),
         "yaw_rate": yaw[1, :n],
-        "field_theta0": vf[0], "field_dtheta_dx": vf[1], "field_dtheta_dy": vf[2],
-        "speed_sign": vf[3], "region": vf[4], "lateral": vf[5], "field_speed": vf[6],
+        "field_theta0": vf["theta0"], "field_dtheta_dx": vf["dtheta_dx"],
+        "field_dtheta_dy": vf["dtheta_dy"], "speed_sign": vf["sign"], "region": vf["region"],
+        "lateral": vf["lateral"], "field_speed": vf["speed"],
         "est_x": loc[0], "est_y": loc[1], "est_yaw": loc[2],
         "subgoal": status[0], "arrived": status[1], "field_mode": status[2],
     }

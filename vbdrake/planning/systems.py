@@ -1,16 +1,20 @@
 """Drake systems of the planner experiments (thesis ch. 5).
 
 :class:`PlannerVectorField` reads the CoM position (optionally through a noisy localization)
-and outputs the linearization of theta* the MPC uses; :class:`VectorFieldPiece` is the
+and outputs the linearization of theta* the MPC uses (a :class:`FieldLinearization`);
+:class:`VectorFieldPiece` is the
 pattern generator's piece with the vector-field term in its position QP and the heading and
 visibility terms in its orientation QP.
 """
 
 from __future__ import annotations
 
+import dataclasses as dc
 import math
+from typing import ClassVar
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vbdrake.locomotion.gait import plan_state_at
@@ -24,11 +28,58 @@ from vbdrake.planning.terms import (
     VisibilityConstraint,
     unwrap_near,
 )
+from vbdrake.values import NamedValue, frozen_array
 
-# Layout of the ``vector_field`` port.
-VF_THETA0, VF_DX, VF_DY, VF_SIGN, VF_REGION, VF_LATERAL, VF_SPEED = range(7)
-VECTOR_FIELD_SIZE = 7
-# The discrete state: the vector field, then the localization estimate and the status.
+
+@dc.dataclass(frozen=True, eq=False)
+class FieldLinearization(NamedValue):
+    """The planner's vector field linearized at the (estimated) CoM: the
+    :class:`PlannerVectorField`'s ``vector_field`` output, the :class:`VectorFieldPiece`'s
+    input (see :class:`PlannerVectorField` for how each is made).
+
+    - ``theta0`` (rad): theta* at the estimate, in the world through the yaw estimate;
+    - ``gradient`` (2,) (rad/m): d theta / dx, d theta / dy (read-only);
+    - ``sign``, ``lateral``: the robot-frame unit direction of the reference (s, e): +1 / -1
+      forward / backward and 0, or 0 and +-1 lateral; after the slew limit, the direction of
+      the slewed reference, not always +-1 / 0;
+    - ``region``: the synthesis region label (:data:`REGION_CAPTURE` during the final
+      approach);
+    - ``speed`` (m/s): the reference speed (0: stop).
+
+    Named vector (logs, and the system's state): ``theta0``, ``dtheta_dx``, ``dtheta_dy``,
+    ``sign``, ``region``, ``lateral``, ``speed``.
+    """
+
+    theta0: float
+    gradient: np.ndarray
+    sign: float
+    lateral: float
+    region: int
+    speed: float
+
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = (
+        "theta0", "dtheta_dx", "dtheta_dy", "sign", "region", "lateral", "speed")
+
+    def __post_init__(self):
+        object.__setattr__(self, "gradient", frozen_array(self.gradient, (2,)))
+
+    @classmethod
+    def stopped(cls) -> FieldLinearization:
+        """Heading 0, no gradient, no motion (the ports' model value)."""
+        return cls(0.0, np.zeros(2), 0.0, 0.0, 0, 0.0)
+
+    def as_vector(self) -> np.ndarray:
+        return np.array([self.theta0, self.gradient[0], self.gradient[1], self.sign,
+                         float(self.region), self.lateral, self.speed])
+
+    @classmethod
+    def from_vector(cls, v) -> FieldLinearization:
+        v = np.asarray(v, float)
+        return cls(float(v[0]), v[1:3], float(v[3]), float(v[5]), int(v[4]), float(v[6]))
+
+
+# The discrete state: the field's named vector, then the localization estimate and the status.
+_FIELD = slice(0, len(FieldLinearization.VECTOR_NAMES))
 _EST = slice(7, 10)
 _SUBGOAL, _ARRIVED, _YAW_NOISE, _MODE, _YAW_RATE = 10, 11, 12, 13, 14
 _SWITCH_T = 15  # time of the last mode switch
@@ -57,8 +108,9 @@ class PlannerVectorField(LeafSystem):
 
     - ``com_state`` (9): the CoM position, velocity, acceleration (the plant's).
     - ``trunk_yaw`` (3): the trunk yaw, rate, acceleration (the generator's).
-    - ``vector_field`` (7): [theta0, d theta/dx, d theta/dy, speed sign s, region, lateral e,
-      speed]: theta* at the estimated position, expressed in the world through the yaw
+    - ``vector_field``: a :class:`FieldLinearization` (theta0, the gradient (d theta/dx,
+      d theta/dy), the speed sign s, the lateral e, the region, the speed): theta* at the
+      estimated position, expressed in the world through the yaw
       estimate (theta* - yaw error, so that the heading and velocity the robot commands in its
       believed frame land where it believes); the gradient of the grid node closest to the
       estimate (§5.2.2); s = +1 forward / -1 backward / 0 lateral; the synthesis region label
@@ -122,8 +174,9 @@ class PlannerVectorField(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         deps = {self.discrete_state_ticket(self._state)}
-        self.DeclareVectorOutputPort("vector_field", VECTOR_FIELD_SIZE, self._calc_field,
-                                     prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "vector_field", lambda: Value[object](FieldLinearization.stopped()),
+            self._calc_field, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("command", 3, self._calc_command, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("localization", 3, self._calc_localization,
                                      prerequisites_of_calc=deps)
@@ -143,8 +196,8 @@ class PlannerVectorField(LeafSystem):
 
     def evaluate(self, p_est, subgoal: int, arrived: bool, yaw_noise: float = 0.0,
                  prefer_mode: int | None = None, yaw: float | None = None,
-                 hold: bool = False) -> np.ndarray:
-        """The ``vector_field`` vector at the estimated position for sub-goal ``subgoal``,
+                 hold: bool = False) -> FieldLinearization:
+        """The ``vector_field`` value at the estimated position for sub-goal ``subgoal``,
         keeping ``prefer_mode`` within ``mode_hysteresis`` of it against the synthesis'
         order of modes; ``yaw`` (the trunk's) scales the speed by the alignment."""
         cfg = self.config
@@ -206,8 +259,8 @@ class PlannerVectorField(LeafSystem):
                                   / (cfg.align_stop - cfg.align_full)))
         if arrived or (sign == 0 and lateral == 0):
             speed = 0.0
-        return np.array([float(wrap_angle(theta0 - yaw_noise)), gx, gy, float(sign),
-                         float(region), float(lateral), speed])
+        return FieldLinearization(float(wrap_angle(theta0 - yaw_noise)), [gx, gy], float(sign),
+                                  float(lateral), int(region), float(speed))
 
     def approach_speed(self, distance: float) -> float:
         """The speed allowed ``distance`` m before a stop (the goal, an in-place rotation):
@@ -251,17 +304,17 @@ class PlannerVectorField(LeafSystem):
         new = np.zeros(self._size)
         t = context.get_time()
         hold = count > 1 and t - old[_SWITCH_T] < self.config.mode_dwell
-        new[:VECTOR_FIELD_SIZE] = self.evaluate(p_est, subgoal, arrived, n_yaw,
-                                                int(round(old[_MODE])), yaw, hold)
-        mode = 3 * new[VF_SIGN] + new[VF_LATERAL]  # the field's mode, before the slew
+        field = self.evaluate(p_est, subgoal, arrived, n_yaw, int(round(old[_MODE])), yaw, hold)
+        mode = 3 * field.sign + field.lateral  # the field's mode, before the slew
         if count > 1:  # the reference velocity changes by at most max_acceleration * period
-            new = self._slew(new, old)
+            field = self._slew(field, FieldLinearization.from_vector(old[_FIELD]))
+        new[_FIELD] = field.as_vector()
         new[_EST] = [p_est[0], p_est[1], float(wrap_angle(yaw + n_yaw))]
         new[_SUBGOAL], new[_ARRIVED], new[_YAW_NOISE] = subgoal, float(arrived), n_yaw
         new[_MODE] = mode
         switched = count > 1 and new[_MODE] != old[_MODE]
         new[_SWITCH_T] = t if switched else (old[_SWITCH_T] if count > 1 else -math.inf)
-        new[_YAW_RATE] = 0.0 if arrived else self.yaw_rate_command(new[:VECTOR_FIELD_SIZE], yaw)
+        new[_YAW_RATE] = 0.0 if arrived else self.yaw_rate_command(field, yaw)
         new[_BUF:_BUF + 2 * K] = buf.ravel()
         new[_BUF + 2 * K] = count
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
@@ -270,14 +323,18 @@ class PlannerVectorField(LeafSystem):
     def _x(self, context):
         return context.get_discrete_state(self._state).get_value()
 
-    def _calc_field(self, context, out: BasicVector):
-        out.SetFromVector(self._x(context)[:VECTOR_FIELD_SIZE])
+    def field(self, context) -> FieldLinearization:
+        """The ``vector_field`` output's value, from the state."""
+        return FieldLinearization.from_vector(self._x(context)[_FIELD])
 
-    def _slew(self, new: np.ndarray, old: np.ndarray) -> np.ndarray:
-        """Limit the change of the world reference velocity v R(theta0) (s, e) to
-        max_acceleration * period: a reversal (forward -> backward) or a noisy flip passes
-        through a stop instead of jumping. The result is written back as the speed and the
-        robot-frame unit direction (s, e) of the same theta0 (the field's mode is kept
+    def _calc_field(self, context, out):
+        out.set_value(self.field(context))
+
+    def _slew(self, new: FieldLinearization, old: FieldLinearization) -> FieldLinearization:
+        """Limit the change of the world reference velocity v R(theta0) (s, e) from ``old``
+        to ``new`` to max_acceleration * period: a reversal (forward -> backward) or a noisy
+        flip passes through a stop instead of jumping. The result is ``new`` with the speed and
+        the robot-frame unit direction (s, e) of the same theta0 (the field's mode is kept
         apart)."""
         v_new = reference_velocity_world(new)
         v_old = reference_velocity_world(old)
@@ -287,27 +344,24 @@ class PlannerVectorField(LeafSystem):
         if n <= cap:
             return new
         v = v_old + dv * (cap / n)
-        out = new.copy()
         speed = float(np.hypot(*v))
-        out[VF_SPEED] = speed
-        if speed > 1e-9:
-            c, s_ = math.cos(new[VF_THETA0]), math.sin(new[VF_THETA0])
-            out[VF_SIGN] = (c * v[0] + s_ * v[1]) / speed
-            out[VF_LATERAL] = (-s_ * v[0] + c * v[1]) / speed
-        return out
+        if speed <= 1e-9:
+            return dc.replace(new, speed=speed)
+        c, s_ = math.cos(new.theta0), math.sin(new.theta0)
+        return dc.replace(new, speed=speed, sign=float((c * v[0] + s_ * v[1]) / speed),
+                          lateral=float((-s_ * v[0] + c * v[1]) / speed))
 
-    def yaw_rate_command(self, vf, yaw: float) -> float:
+    def yaw_rate_command(self, vf: FieldLinearization, yaw: float) -> float:
         """omega* (grad theta . v_ref) plus turning towards theta0: gain turn_gain, capped
         at max_turn_rate (this keeps the gait stepping through an in-place rotation)."""
         cfg = self.config
-        err = float(wrap_angle(vf[VF_THETA0] - yaw))
+        err = float(wrap_angle(vf.theta0 - yaw))
         turn = min(cfg.max_turn_rate, max(-cfg.max_turn_rate, cfg.turn_gain * err))
         return turning_rate(vf) + turn
 
     def _calc_command(self, context, out: BasicVector):
-        x = self._x(context)
-        v = x[VF_SPEED]
-        out.SetFromVector([x[VF_SIGN] * v, x[VF_LATERAL] * v, x[_YAW_RATE]])
+        f = self.field(context)
+        out.SetFromVector([f.sign * f.speed, f.lateral * f.speed, self._x(context)[_YAW_RATE]])
 
     def _calc_localization(self, context, out: BasicVector):
         out.SetFromVector(self._x(context)[_EST])
@@ -323,25 +377,26 @@ def motion_direction(theta0: float, sign: float, lateral: float) -> np.ndarray:
     return np.array([c * sign - s_ * lateral, s_ * sign + c * lateral])
 
 
-def reference_velocity_world(vf) -> np.ndarray:
+def reference_velocity_world(vf: FieldLinearization) -> np.ndarray:
     """v R(theta0) (s, e): the field's reference velocity at the linearization point."""
-    c, s_ = math.cos(vf[VF_THETA0]), math.sin(vf[VF_THETA0])
-    u = (vf[VF_SIGN], vf[VF_LATERAL])
-    return vf[VF_SPEED] * np.array([c * u[0] - s_ * u[1], s_ * u[0] + c * u[1]])
+    c, s_ = math.cos(vf.theta0), math.sin(vf.theta0)
+    u = (vf.sign, vf.lateral)
+    return vf.speed * np.array([c * u[0] - s_ * u[1], s_ * u[0] + c * u[1]])
 
 
-def turning_rate(vf) -> float:
+def turning_rate(vf: FieldLinearization) -> float:
     """omega* = grad theta . v_ref: the heading's rate along the reference (thesis §5.2.1:
     +-sin(phi_max) / rho at unit speed on a spiral, 0 on a straight line)."""
     v = reference_velocity_world(vf)
-    return float(vf[VF_DX] * v[0] + vf[VF_DY] * v[1])
+    return float(vf.gradient[0] * v[0] + vf.gradient[1] * v[1])
 
 
 class VectorFieldPiece(Piece):
     """The planner's vector field in the pattern generator (thesis §5.2), a piece of
     :class:`~vbdrake.locomotion.systems.WalkingPatternGenerator`.
 
-    It declares the generator's input ``vector_field`` (7, :class:`PlannerVectorField`'s) and
+    It declares the generator's input ``vector_field`` (a :class:`FieldLinearization`,
+    :class:`PlannerVectorField`'s) and
     owns two slots. ``velocity``: the vector-field term (eq. 5.1) in the velocity term's place
     (and, with ``config.footstep_velocity_weight``, the velocity the footsteps carry along the
     field). ``yaw_target``: the trunk tracks the heading theta_j = theta0 + grad theta .
@@ -374,13 +429,14 @@ class VectorFieldPiece(Piece):
     def declare(self, generator) -> None:
         if self._field_port is not None:
             raise ValueError(f"piece {self.name!r} already belongs to a generator")
-        self._field_port = generator.DeclareVectorInputPort("vector_field", VECTOR_FIELD_SIZE)
+        self._field_port = generator.DeclareAbstractInputPort(
+            "vector_field", Value[object](FieldLinearization.stopped()))
 
-    def field(self, context) -> np.ndarray:
-        v = np.asarray(self._field_port.Eval(context), float)
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"WalkingPatternGenerator: vector_field input is not finite: {v}")
-        return v
+    def field(self, context) -> FieldLinearization:
+        vf = self._field_port.Eval(context)
+        if not np.all(np.isfinite(vf.as_vector())):
+            raise ValueError(f"WalkingPatternGenerator: vector_field input is not finite: {vf}")
+        return vf
 
     def predicted_com(self, generator, inputs: TickInputs):
         """(c_0 (2,), c_j (N, 2), current yaw): the CoM now (measured) and at the horizon
@@ -404,18 +460,17 @@ class VectorFieldPiece(Piece):
         cfg = self.config
         los0 = math.atan2(self.landmark[1] - c0[1], self.landmark[0] - c0[0])
         extras = {
-            "vector_field": {"theta0": vf[VF_THETA0], "grad": vf[VF_DX:VF_DY + 1],
-                             "unit": np.array([vf[VF_SIGN], vf[VF_LATERAL]]),
-                             "speed": vf[VF_SPEED]},
+            "vector_field": {"theta0": vf.theta0, "grad": vf.gradient,
+                             "unit": np.array([vf.sign, vf.lateral]), "speed": vf.speed},
             "visibility": {"landmark": self.landmark, "predicted_com": pred,
                            "limit": cfg.phi_max - cfg.visibility_margin,
                            "bearing_now": float(wrap_angle(los0 - yaw))},
         }
         target = None  # heading targets (N,) along the predicted CoM; none once arrived
-        if vf[VF_SPEED] != 0.0:
+        if vf.speed != 0.0:
             ahead = pred - c0 + cfg.heading_lead * reference_velocity_world(vf)
-            delta = vf[VF_DX] * ahead[:, 0] + vf[VF_DY] * ahead[:, 1]
-            target = unwrap_near([vf[VF_THETA0]], yaw)[0] + delta
+            delta = vf.gradient[0] * ahead[:, 0] + vf.gradient[1] * ahead[:, 1]
+            target = unwrap_near([vf.theta0], yaw)[0] + delta
         return Contribution(extras=extras, yaw_target=target, weights=self.yaw_weights())
 
     def yaw_weights(self) -> dict:
