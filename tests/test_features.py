@@ -81,10 +81,10 @@ def test_estimator_outputs_features_and_flags_a_lost_target(rendered):
     poster, diagram, ctx, out = rendered
     rgb, R, p, est, ectx = out["goal"]
     diagram.ExecuteInitializationEvents(ctx)
-    f = est.GetOutputPort("features").Eval(ectx)
-    assert f[12] == 1.0
+    f = est.GetOutputPort("features").Eval(ectx)  # a FeatureMeasurement
+    assert f.visible is True
     true_s, _ = project(poster.marker_corners_W(), R, p)
-    assert np.max(np.abs(f[:8] - true_s.reshape(-1))) * CAM.focal < 1.5
+    assert np.max(np.abs(f.s - true_s)) * CAM.focal < 1.5
     # A blank image: the target is lost, the flag drops, no exception.
     blank = np.full((CAM.height, CAM.width, 4), 255, np.uint8)
     assert detect_corners(blank) is None

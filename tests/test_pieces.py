@@ -26,6 +26,7 @@ from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.systems import FieldLinearization, VectorFieldPiece
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.model import camera_pose, image_bounds, project
 from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
@@ -61,16 +62,20 @@ class PerfectFeatures(LeafSystem):
         super().__init__()
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._x = self.DeclareDiscreteState(13)
+        self._x = self.DeclareDiscreteState(len(FeatureMeasurement.VECTOR_NAMES))
         self.DeclarePeriodicDiscreteUpdateEvent(0.1, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareStateOutputPort("features", self._x)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()),
+            lambda context, out: out.set_value(FeatureMeasurement.from_vector(
+                context.get_discrete_state(self._x).get_value())),
+            prerequisites_of_calc={self.xd_ticket()})
 
     def _sample(self, context, discrete_state):
         c = self._com.Eval(context)
         s, Z, visible = features_at(c[:2], float(self._yaw.Eval(context)[0]))
         discrete_state.get_mutable_vector(self._x).SetFromVector(
-            np.r_[s.reshape(-1), Z, float(visible)])
+            FeatureMeasurement(s, Z, visible).as_vector())
 
 
 def board_map():

@@ -27,6 +27,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from vbdrake.parameters import CameraParameters
 from vbdrake.servo.features import (
+    FeatureMeasurement,
     add_poster,
     detect_corners,
     features_from_corners,
@@ -129,6 +130,8 @@ def humanoid_desired_features(scenario, cam: CameraParameters):
 
 
 def write_features(path: Path, t, data, s_star) -> None:
+    """features.csv from a log of FeatureMeasurement's named vectors (13, n)."""
+    s_log, _, visible = FeatureMeasurement.unpack_log(data)
     n = min(len(t), data.shape[1])
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -137,8 +140,8 @@ def write_features(path: Path, t, data, s_star) -> None:
         w.writerow(head)
         sd = np.asarray(s_star).reshape(-1)
         for k in range(n):
-            w.writerow([f"{t[k]:.4f}"] + [f"{x:.6f}" for x in data[:8, k]]
-                       + [f"{x:.6f}" for x in sd] + [int(data[12, k] > 0.5)])
+            w.writerow([f"{t[k]:.4f}"] + [f"{x:.6f}" for x in s_log[:, k]]
+                       + [f"{x:.6f}" for x in sd] + [int(visible[k])])
 
 
 def convergence(t, err, visible, threshold: float, landings) -> dict:
@@ -177,11 +180,12 @@ def convergence(t, err, visible, threshold: float, landings) -> dict:
 def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
                   camera_period: float) -> dict:
     cfg = scenario.servo
-    data = built.loggers["features"].FindLog(context).data()
+    s_log, _, visible = FeatureMeasurement.unpack_log(
+        built.loggers["features"].FindLog(context).data())
     t = table["t"]
-    n = min(len(t), data.shape[1])
-    err = np.linalg.norm(data[:8, :n] - np.asarray(s_star).reshape(-1, 1), axis=0)
-    visible = data[12, :n] > 0.5
+    n = min(len(t), s_log.shape[1])
+    err = np.linalg.norm(s_log[:, :n] - np.asarray(s_star).reshape(-1, 1), axis=0)
+    visible = visible[:n]
     gen = built.generator
     gen_ctx = gen.GetMyContextFromRoot(context)
     st = gen.generator_state(gen_ctx)
@@ -198,7 +202,8 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
     final = np.array([table["com_x"][-1], table["com_y"][-1]])
     yaw = float(table["yaw"][-1])
     gt_errors = []
-    raw = built.loggers.get("raw_features", built.loggers["features"]).FindLog(context).data()
+    raw, _, _ = FeatureMeasurement.unpack_log(
+        built.loggers.get("raw_features", built.loggers["features"]).FindLog(context).data())
     # A row at t_k holds the features of the image taken one camera period earlier (the
     # logger publishes before the estimator's update at t_k): compare with that pose.
     step = max(1, int(round(camera_period / scenario.control_period)))
@@ -213,7 +218,7 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
             R, p = camera_pose((table["com_x"][j], table["com_y"][j]), table["yaw"][j], cam,
                                scenario.walking.com_height)
         true_s, _ = project(poster.marker_corners_W(), R, p)
-        gt_errors += list(np.hypot(*((raw[:8, k].reshape(4, 2) - true_s) * cam.focal).T))
+        gt_errors += list(np.hypot(*((raw[:, k].reshape(4, 2) - true_s) * cam.focal).T))
     gt = np.array(gt_errors) if gt_errors else np.array([math.nan])
     relaxed = st.relaxed_ticks
     return {

@@ -5,7 +5,8 @@ fiducial (ArUco) on a poster, detected in the rendered colour image.
 corners in the marker's own order: top-left, top-right, bottom-right, bottom-left);
 :func:`features_from_corners` turns pixels into normalized image coordinates (Drake's pixel
 i has its centre at i + 0.5 from the principal point: REFERENCE.md §4) and depths from the
-marker's pose (PnP, IPPE for a square). :class:`FeatureEstimator` is the LeafSystem.
+marker's pose (PnP, IPPE for a square). :class:`FeatureEstimator` is the LeafSystem; its
+output, a :class:`FeatureMeasurement`.
 """
 
 
@@ -14,6 +15,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -23,6 +25,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vbdrake import resources
 from vbdrake.parameters import CameraParameters
+from vbdrake.values import NamedValue, frozen_array
 
 TARGETS_DIR = resources.targets_dir()  # the committed poster textures (read only)
 DICTIONARY = cv2.aruco.DICT_4X4_50
@@ -118,6 +121,56 @@ def features_from_corners(corners_px: np.ndarray, cam: CameraParameters, marker_
     return s, p_C[:, 2]
 
 
+@dc.dataclass(frozen=True, eq=False)
+class FeatureMeasurement(NamedValue):
+    """The marker's four corners in one image: the :class:`FeatureEstimator`'s ``features``
+    output (and the :class:`~vbdrake.servo.systems.FeatureStabilizer`'s), the visual servo's
+    input. (Not :class:`vbdrake.scenario.schema.MarkerFeatures`, the scenario's perception
+    item that adds the estimator.)
+
+    - ``s`` (4, 2): the corners' normalized image coordinates (x, y), in the detector's order
+      (top-left, top-right, bottom-right, bottom-left; read-only);
+    - ``Z`` (4,): their depths (m, by PnP; read-only);
+    - ``visible``: the marker was found in the last image; when it was not, ``s`` and ``Z``
+      are those of the last image it was found in (zeros before any).
+
+    Named vector (logs, and the estimator's state): ``x0``, ``y0``, ... ``x3``, ``y3``,
+    ``Z0`` ... ``Z3``, ``visible`` (1 found, 0 lost).
+    """
+
+    s: np.ndarray
+    Z: np.ndarray
+    visible: bool
+
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = (
+        *(f"{a}{i}" for i in range(4) for a in ("x", "y")), *(f"Z{i}" for i in range(4)),
+        "visible")
+
+    def __post_init__(self):
+        object.__setattr__(self, "s", frozen_array(self.s, (4, 2)))
+        object.__setattr__(self, "Z", frozen_array(self.Z, (4,)))
+        object.__setattr__(self, "visible", bool(self.visible))
+
+    @classmethod
+    def lost(cls) -> "FeatureMeasurement":
+        """Nothing seen yet (the ports' model value)."""
+        return cls(np.zeros((4, 2)), np.zeros(4), False)
+
+    def as_vector(self) -> np.ndarray:
+        return np.concatenate([self.s.reshape(-1), self.Z, [1.0 if self.visible else 0.0]])
+
+    @classmethod
+    def from_vector(cls, v) -> "FeatureMeasurement":
+        v = np.asarray(v, float)
+        return cls(v[:8], v[8:12], bool(v[12] > 0.5))
+
+    @classmethod
+    def unpack_log(cls, data: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rows of a log of named vectors (13, n): s (8, n) as (x0, y0, ..., x3, y3),
+        Z (4, n) and visible (n,) booleans."""
+        return data[0:8], data[8:12], data[12] > 0.5
+
+
 class FeatureEstimator(LeafSystem):
     """Detects the poster's marker in the colour image every ``period`` and holds the result.
 
@@ -127,9 +180,9 @@ class FeatureEstimator(LeafSystem):
         input_ports: [color_image]
         output_ports: [features]
 
-    ``features`` (13): s = (x0, y0, ..., x3, y3) normalized image coordinates, the four
-    depths Z (PnP), and a visibility flag (1 found, 0 lost: then s and Z hold their last
-    values). Depends on its state only.
+    ``features``: a :class:`FeatureMeasurement`: the normalized image coordinates s (4, 2),
+    the four depths Z (PnP), and whether the marker was found (lost: s and Z hold their last
+    values). Depends on its state only (its named vector).
     """
 
     def __init__(self, cam: CameraParameters, poster: PosterConfig, period: float = 0.1,
@@ -138,11 +191,12 @@ class FeatureEstimator(LeafSystem):
         self.cam, self.poster = cam, poster
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", Value(ImageRgba8U(cam.width, cam.height)))
-        self._state = self.DeclareDiscreteState(np.zeros(13))
+        self._state = self.DeclareDiscreteState(np.zeros(len(FeatureMeasurement.VECTOR_NAMES)))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
-        self.DeclareVectorOutputPort("features", 13, self._calc,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc,
+            prerequisites_of_calc={self.xd_ticket()})
         self.detect_ms: list[float] = []
 
     def _update(self, context, discrete_state):
@@ -150,19 +204,18 @@ class FeatureEstimator(LeafSystem):
         rgb = np.asarray(img.data)
         t0 = time.perf_counter()
         corners = detect_corners(rgb, self.poster.marker_id)
-        out = context.get_discrete_state(self._state).get_value().copy()
-        out[12] = 0.0
+        last = FeatureMeasurement.from_vector(context.get_discrete_state(self._state).get_value())
+        out = FeatureMeasurement(last.s, last.Z, False)
         if corners is not None:
             s, Z = features_from_corners(corners, self.cam, self.poster.marker_size)
             if Z is not None and np.all(Z > 0):
-                out[:8] = s.reshape(-1)
-                out[8:12] = Z
-                out[12] = 1.0
+                out = FeatureMeasurement(s, Z, True)
         self.detect_ms.append((time.perf_counter() - t0) * 1e3)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(out)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(out.as_vector())
 
     def _calc(self, context, out):
-        out.SetFromVector(context.get_discrete_state(self._state).get_value())
+        out.set_value(FeatureMeasurement.from_vector(
+            context.get_discrete_state(self._state).get_value()))
 
 
 def add_poster(scene_graph, poster: PosterConfig, source_name: str = "poster"):

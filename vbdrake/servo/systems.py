@@ -23,6 +23,7 @@ from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.locomotion.systems import SupportPhase
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.model import (
     camera_in_head,
     FinalStanceRestTerm,
@@ -64,8 +65,8 @@ class VisualServoPiece(Piece):
     VisualFeatureTerm`), the walking speed bounded (forward its mean over a step,
     :class:`~vbdrake.locomotion.constraints.MeanVelocityLimit`; sideways the instantaneous velocity,
     :class:`~vbdrake.locomotion.constraints.ComVelocityLimit`, above the sway's peak), the predicted
-    features kept in the image (eq. 4.21). It declares the generator's input ``features``
-    (13: the FeatureEstimator's s (8), Z (4), visible (1)).
+    features kept in the image (eq. 4.21). It declares the generator's input ``features`` (a
+    :class:`~vbdrake.servo.features.FeatureMeasurement`, the FeatureEstimator's).
 
     It walks while the feature error is above the threshold; then it takes the step in
     progress and one more and stands in double support: those last footsteps are placed by
@@ -156,7 +157,8 @@ class VisualServoPiece(Piece):
     def declare(self, generator) -> None:
         if self._features_port is not None:
             raise ValueError(f"piece {self.name!r} already belongs to a generator")
-        self._features_port = generator.DeclareVectorInputPort("features", 13)
+        self._features_port = generator.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
 
     def initial_memory(self):
         return ServoMemory()
@@ -164,8 +166,8 @@ class VisualServoPiece(Piece):
     # -- each tick ------------------------------------------------------------------------
     def measurement(self, context):
         """(s (4, 2), Z (4,), visible) from the ``features`` input."""
-        f = np.asarray(self._features_port.Eval(context), float)
-        return f[:8].reshape(4, 2), f[8:12], bool(f[12] > 0.5)
+        f: FeatureMeasurement = self._features_port.Eval(context)
+        return f.s, f.Z, f.visible
 
     def feature_error(self, context) -> float:
         s, _, visible = self.measurement(context)
@@ -280,7 +282,8 @@ class DecoupledVisualServo(LeafSystem):
         self.gain, self.period, self.converged_error = gain, period, converged_error
         self.v_max = np.asarray(v_max, float)
         self.n_sway = max(1, int(round(sway_period / period)))
-        self._features = self.DeclareVectorInputPort("features", 13)
+        self._features = self.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
         self._phase = self.DeclareAbstractInputPort("support_phase",
@@ -310,8 +313,8 @@ class DecoupledVisualServo(LeafSystem):
 
     def _update_servo(self, context, discrete_state, record):
         x = context.get_discrete_state(self._state).get_value().copy()
-        f = np.asarray(self._features.Eval(context), float)
-        s, Z, visible = f[:8].reshape(4, 2), f[8:12], f[12] > 0.5
+        f: FeatureMeasurement = self._features.Eval(context)
+        s, Z, visible = f.s, f.Z, f.visible
         v_ref, I = x[0:3], x[3:11]
         ring = x[11:11 + 8 * self.n_sway].reshape(self.n_sway, 8)
         count, done = int(x[-2]), x[-1] > 0.5
@@ -375,34 +378,38 @@ class FeatureStabilizer(LeafSystem):
         input_ports: [features, X_WC, trunk_yaw]
         output_ports: [features]
 
-    Samples ``X_WC`` and the yaw at the FeatureEstimator's update times (same period and
-    offset): the features it then outputs are those of the image taken at that time.
+    ``features`` in and out: :class:`~vbdrake.servo.features.FeatureMeasurement` (lost
+    features pass unchanged). Samples ``X_WC`` and the yaw at the FeatureEstimator's update
+    times (same period and offset): the features it then outputs are those of the image taken
+    at that time.
     """
 
     def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0):
         super().__init__()
         self.cam = cam
-        self._features = self.DeclareVectorInputPort("features", 13)
+        self._features = self.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
         self._X = self.DeclareVectorInputPort("X_WC", 12)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
         self._state = self.DeclareDiscreteState(np.r_[np.eye(3, 4).ravel(), 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareVectorOutputPort("features", 13, self._calc)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc)
 
     def _sample(self, context, discrete_state):
         x = np.r_[self._X.Eval(context), self._yaw.Eval(context)[0]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _calc(self, context, out):
-        f = np.asarray(self._features.Eval(context), float).copy()
+        f: FeatureMeasurement = self._features.Eval(context)
         x = context.get_discrete_state(self._state).get_value()
-        if f[12] > 0.5:
+        if f.visible:
             R_WA = x[:12].reshape(3, 4)[:, :3]
             R_WB = rot_z(float(x[12])) @ self.cam.R_MC()
-            s, Z = rotate_features(f[:8].reshape(4, 2), f[8:12], R_WB.T @ R_WA)
-            f[:8], f[8:12] = s.reshape(-1), Z
-        out.SetFromVector(f)
+            s, Z = rotate_features(f.s, f.Z, R_WB.T @ R_WA)
+            f = FeatureMeasurement(s, Z, True)
+        out.set_value(f)
 
 
 class Occluder(LeafSystem):
