@@ -53,5 +53,5 @@ def test_head_frame_outputs_its_pose_and_the_cameras_poses():
     X = head_pose([0.3, -0.2, 0.814], 0.4, [0.05, 0.0, 0.6])
     pose = head.GetOutputPort("geometry_pose").Eval(ctx).value(head.frame_id)
     np.testing.assert_allclose(pose.GetAsMatrix4(), X, atol=1e-12)
-    np.testing.assert_allclose(head.GetOutputPort("X_WC_left").Eval(ctx),
-                               (X @ X_HC)[:3, :4].ravel(), atol=1e-12)
+    np.testing.assert_allclose(head.GetOutputPort("X_WC_left").Eval(ctx).GetAsMatrix4(),
+                               X @ X_HC, atol=1e-12)

@@ -128,8 +128,7 @@ def test_drake_depth_is_the_analytic_scene():
     diagram = b.Build()
     ctx = diagram.CreateDefaultContext()
     z = image_array(left.depth_image_32F_output_port().Eval(left.GetMyContextFromRoot(ctx)))
-    X = np.eye(4)
-    X[:3, :4] = head.GetOutputPort("X_WC_left").Eval(head.GetMyContextFromRoot(ctx)).reshape(3, 4)
+    X = head.GetOutputPort("X_WC_left").Eval(head.GetMyContextFromRoot(ctx)).GetAsMatrix4()
     oracle = scenes.render_depth(scenes.scene_boxes(cfg), intrinsics_of(cfg), X)
     near = np.isfinite(oracle) & (oracle < 4.0)
     assert near.mean() > 0.5
@@ -165,7 +164,7 @@ def test_estimator_flags_a_frame_without_depth():
     status = est.GetOutputPort("status").Eval(ctx)
     assert status[0] == 0 and status[1] == 1 and status[2] == 0  # fused, rejected, last ok
     assert "no valid depth" in est.history[-1]["reason"]
-    assert np.allclose(est.GetOutputPort("X_WC").Eval(ctx), X0[:3, :4].ravel())
+    assert np.allclose(est.GetOutputPort("X_WC").Eval(ctx).GetAsMatrix4(), X0)
     assert np.all(est.pipeline.volume.weight == 0)
     raycast = est.GetOutputPort("raycast_depth").Eval(ctx)
     assert (raycast.width(), raycast.height()) == (80, 60)  # tracking level 1

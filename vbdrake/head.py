@@ -47,9 +47,8 @@ class HeadFrame(LeafSystem):
 
     ``com_state`` is the cart-table plant's (position, velocity, acceleration; 9),
     ``trunk_yaw`` the generator's (yaw, rate, acceleration; 3). ``cameras`` maps a name to the
-    camera's pose in H (4x4); each gets an output ``X_WC_<name>``, its true pose in the world,
-    the 12 entries of [R_WC | p_WC] row by row (ground truth for the metrics, never the
-    controller's input).
+    camera's pose in H (4x4); each gets an output ``X_WC_<name>``, its true pose in the world
+    (a ``RigidTransform``: ground truth for the metrics, never the controller's input).
     """
 
     def __init__(self, scene_graph, mount, cameras: dict | None = None, name: str = "head"):
@@ -63,13 +62,17 @@ class HeadFrame(LeafSystem):
         self.DeclareAbstractOutputPort("geometry_pose", lambda: Value(FramePoseVector()),
                                        self._calc_pose)
         for cam in self.cameras:
-            self.DeclareVectorOutputPort(
-                f"X_WC_{cam}", 12, lambda context, out, cam=cam: out.SetFromVector(
-                    (self.X_WH(context) @ self.cameras[cam])[:3, :4].ravel()))
+            self.DeclareAbstractOutputPort(
+                f"X_WC_{cam}", lambda: Value(RigidTransform()),
+                lambda context, out, cam=cam: out.set_value(self.X_WC(context, cam)))
 
     def X_WH(self, context) -> np.ndarray:
         c = self._com.Eval(context)
         return head_pose(c[:3], float(self._yaw.Eval(context)[0]), self.mount)
+
+    def X_WC(self, context, camera: str) -> RigidTransform:
+        """A camera's pose in the world: X_WH X_HC (the ``X_WC_<camera>`` output)."""
+        return rigid(self.X_WH(context) @ self.cameras[camera])
 
     def X_HC(self, camera: str) -> RigidTransform:
         """A camera's pose in H, for the RgbdSensor mounted on ``frame_id``."""

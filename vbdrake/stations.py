@@ -29,7 +29,7 @@ Inputs (exported):
 Outputs (exported): ``com_state`` (9: the cart-table's state; the humanoid's estimated CoM),
 ``zmp`` (2: the ZMP applied; the humanoid's measured CoP), ``query_object`` (with a
 SceneGraph, for Meshcat), each camera's ``<name>_rgb``, ``<name>_depth`` (32F) and
-``X_WC_<name>`` (12: [R_WC | p_WC] row by row, the true pose). The humanoid adds ``state``,
+``X_WC_<name>`` (a ``RigidTransform``, the true pose). The humanoid adds ``state``,
 ``contact_results``, ``sole_poses`` (13), ``foot_normal_forces`` (2), ``other_contact`` (1)
 and ``actuation``.
 

@@ -20,12 +20,14 @@ from pydrake.systems.sensors import ImageRgba8U
 from vbdrake.head import HeadFrame
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
+from vbdrake.values import pose_from_vector
 
 
 def stereo_head(scene_graph, cfg: ReconstructionConfig, com_height: float) -> HeadFrame:
     """The stereo head on the walking cart-table robot (:class:`~vbdrake.head.HeadFrame`
     with :func:`vbdrake.perception.stereo.head_mount`): the left and right cameras at
-    :func:`vbdrake.perception.stereo.X_HC`, their true poses on ``X_WC_left`` / ``X_WC_right``."""
+    :func:`vbdrake.perception.stereo.X_HC`, their true poses (``RigidTransform``) on
+    ``X_WC_left`` / ``X_WC_right``."""
     return HeadFrame(scene_graph, st.head_mount(cfg, com_height),
                      {side: st.X_HC(cfg, side) for side in ("left", "right")}, name="stereo_head")
 
@@ -164,21 +166,22 @@ class TsdfEstimator(LeafSystem):
 
     Every ``period`` s (from ``offset``, just after StereoDepth's update) a new stereo frame is
     filtered, tracked (ICP, frame to model), fused and raycast. ``X_WC`` is the estimated
-    left camera pose, the 12 entries of [R_WC | p_WC] row by row; ``status`` = (frames
-    fused, frames rejected, 1 if the last frame was accepted, its capture time).
+    left camera pose (a ``RigidTransform``); ``status`` = (frames fused, frames rejected, 1 if
+    the last frame was accepted, its capture time).
     ``raycast_depth`` (ImageDepth32F, z-depth from X_WC) and ``raycast_normals`` ((H, W, 3)
     world, unit) are the surface prediction at the last pose, at the resolution of the finest
     tracking level (``track_level``: 320x240 by default); ``heightmap`` a
     :class:`HeightMap` of the ground (x, y grid in world, z, NaN unknown).
 
-    ``X_WC_odometry`` (optional, 12 like ``X_WC``): the camera pose from the robot's own
+    ``X_WC_odometry`` (optional, a ``RigidTransform``): the camera pose from the robot's own
     odometry (joint encoders and the kinematics). When connected, ICP starts from the motion
     it reports since the last fused frame, applied to the last estimate, instead of from a
     constant-velocity guess; the estimate still comes from ICP against the model.
 
     The TSDF volume (tens of MB) lives in this system, not in the context (a context copy
-    per update would cost more than the fusion): the discrete state holds the pose and the
-    counters, and an initialization event starts a new volume.
+    per update would cost more than the fusion): the discrete state holds the pose (its named
+    vector, :func:`vbdrake.values.pose_as_vector`) and the counters, and an initialization
+    event starts a new volume.
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, bounds, X_WC0: np.ndarray,
@@ -192,14 +195,16 @@ class TsdfEstimator(LeafSystem):
         self.pipeline = None
         self._new_pipeline()
         self._frame_port = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
-        self._odometry_port = self.DeclareVectorInputPort("X_WC_odometry", 12)
+        self._odometry_port = self.DeclareAbstractInputPort("X_WC_odometry",
+                                                            Value(RigidTransform()))
         self._odometry_last = None
         self._pose = self.DeclareDiscreteState(np.concatenate([self._X_WC0[:3, :4].ravel(),
                                                                [0, 0, 0, math.nan]]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._init)
         ticket = {self.discrete_state_ticket(self._pose)}
-        self.DeclareVectorOutputPort("X_WC", 12, self._calc_pose, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), self._calc_pose,
+                                       prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("status", 4, self._calc_status, prerequisites_of_calc=ticket)
         from pydrake.systems.sensors import ImageDepth32F
 
@@ -238,8 +243,7 @@ class TsdfEstimator(LeafSystem):
         self._last_t = frame.t
         guess, odo = None, None
         if self._odometry_port.HasValue(context):
-            odo = np.eye(4)
-            odo[:3, :4] = np.asarray(self._odometry_port.Eval(context)).reshape(3, 4)
+            odo = self._odometry_port.Eval(context).GetAsMatrix4()
             if self._odometry_last is not None:
                 guess = self.pipeline.X_WC @ (np.linalg.inv(self._odometry_last) @ odo)
         res = self.pipeline.process(frame.depth, guess)
@@ -253,7 +257,7 @@ class TsdfEstimator(LeafSystem):
             [res.X_WC[:3, :4].ravel(), [p.frames, p.rejected, float(res.accepted), frame.t]]))
 
     def _calc_pose(self, context, out):
-        out.SetFromVector(context.get_discrete_state(self._pose).value()[:12])
+        out.set_value(pose_from_vector(context.get_discrete_state(self._pose).value()[:12]))
 
     def _calc_status(self, context, out):
         out.SetFromVector(context.get_discrete_state(self._pose).value()[12:])
@@ -302,7 +306,7 @@ class FrameRecorder(LeafSystem):
         self._intr = intr
         self._keep = keep_images
         self.frames: list[dict] = []
-        self._X = self.DeclareVectorInputPort("X_WC_true", 12)
+        self._X = self.DeclareAbstractInputPort("X_WC_true", Value(RigidTransform()))
         self._depth = self.DeclareAbstractInputPort("depth_true", Value(ImageDepth32F()))
         self._stereo = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
         self.DeclarePeriodicPublishEvent(period, offset, self._record)
@@ -312,8 +316,7 @@ class FrameRecorder(LeafSystem):
         frame = self._stereo.Eval(context)
         if frame.depth is None or (self.frames and self.frames[-1]["t"] == frame.t):
             return
-        X = np.eye(4)
-        X[:3, :4] = self._X.Eval(context).reshape(3, 4)
+        X = self._X.Eval(context).GetAsMatrix4()
         z = image_array(self._depth.Eval(context)).astype(np.float32)
         z[~np.isfinite(z) | (z <= 0)] = np.nan
         bad, density = st.bad_pixel_rate(frame.disparity, z, self._intr.fx, self._cfg.baseline,

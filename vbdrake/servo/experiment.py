@@ -33,6 +33,7 @@ from vbdrake.servo.features import (
     features_from_corners,
 )
 from vbdrake.servo.model import camera_pose, project, rot_z, rotate_features
+from vbdrake.values import pose_from_vector
 
 RENDERER = "vtk"
 
@@ -212,8 +213,8 @@ def servo_metrics(scenario, table, context, built, s_star, poster, cam, est,
             continue
         j = k - step
         if "X_WC" in built.loggers:  # the humanoid: its camera's true pose
-            X = built.loggers["X_WC"].FindLog(context).data()[:, j].reshape(3, 4)
-            R, p = X[:, :3], X[:, 3]
+            X = pose_from_vector(built.loggers["X_WC"].FindLog(context).data()[:, j])
+            R, p = X.rotation().matrix(), X.translation()
         else:
             R, p = camera_pose((table["com_x"][j], table["com_y"][j]), table["yaw"][j], cam,
                                scenario.walking.com_height)

@@ -37,6 +37,7 @@ from vbdrake.servo.model import (
     rot_z,
     rotate_features,
 )
+from vbdrake.values import pose_as_vector
 
 
 def head_camera(scene_graph, cam: CameraParameters) -> HeadFrame:
@@ -379,9 +380,9 @@ class FeatureStabilizer(LeafSystem):
         output_ports: [features]
 
     ``features`` in and out: :class:`~vbdrake.servo.features.FeatureMeasurement` (lost
-    features pass unchanged). Samples ``X_WC`` and the yaw at the FeatureEstimator's update
-    times (same period and offset): the features it then outputs are those of the image taken
-    at that time.
+    features pass unchanged); ``X_WC``: a ``RigidTransform``. Samples ``X_WC`` and the yaw at
+    the FeatureEstimator's update times (same period and offset): the features it then
+    outputs are those of the image taken at that time.
     """
 
     def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0):
@@ -389,7 +390,7 @@ class FeatureStabilizer(LeafSystem):
         self.cam = cam
         self._features = self.DeclareAbstractInputPort(
             "features", Value[object](FeatureMeasurement.lost()))
-        self._X = self.DeclareVectorInputPort("X_WC", 12)
+        self._X = self.DeclareAbstractInputPort("X_WC", Value(RigidTransform()))
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
         self._state = self.DeclareDiscreteState(np.r_[np.eye(3, 4).ravel(), 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._sample)
@@ -398,7 +399,7 @@ class FeatureStabilizer(LeafSystem):
             "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc)
 
     def _sample(self, context, discrete_state):
-        x = np.r_[self._X.Eval(context), self._yaw.Eval(context)[0]]
+        x = np.r_[pose_as_vector(self._X.Eval(context)), self._yaw.Eval(context)[0]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _calc(self, context, out):

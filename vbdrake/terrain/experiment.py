@@ -20,6 +20,7 @@ import numpy as np
 
 from vbdrake.control import humanoid_model as hm
 from vbdrake.perception import scenes
+from vbdrake.values import pose_from_vector
 
 
 def start_polygon(scenario, known_start) -> np.ndarray:
@@ -138,7 +139,8 @@ def perception_metrics(scenario, built, context) -> dict:
     for h in est.history:
         k = int(np.argmin(np.abs(t_true - h["t"])))
         if abs(t_true[k] - h["t"]) < 0.5 * scenario.reconstruction.camera_period and h["accepted"]:
-            errs.append(np.linalg.norm(h["X_WC"][:3, 3] - X_true[:, k].reshape(3, 4)[:, 3]))
+            errs.append(np.linalg.norm(h["X_WC"][:3, 3]
+                                       - pose_from_vector(X_true[:, k]).translation()))
 
     def med(key):
         v = [h["times_ms"][key] for h in est.history if key in h["times_ms"]]

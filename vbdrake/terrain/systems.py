@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import Value
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from vbdrake.control import humanoid_model as hm
@@ -89,7 +90,7 @@ class FootholdPiece(Piece):
 
 
 class CameraPoses(LeafSystem):
-    """The left camera's pose in world (12: [R_WC | p_WC] row by row) from the plant state:
+    """The left camera's pose in world (``X_WC``, a ``RigidTransform``) from the plant state:
     the robot's kinematic odometry for the TSDF's ICP, and the ground truth of its ATE."""
 
     def __init__(self, plant, frame_name: str = hm.LEFT_CAMERA):
@@ -99,11 +100,11 @@ class CameraPoses(LeafSystem):
         self._frame = plant.GetFrameByName(frame_name)
         nx = plant.num_positions() + plant.num_velocities()
         self._state = self.DeclareVectorInputPort("estimated_state", nx)
-        self.DeclareVectorOutputPort("X_WC", 12, self._calc)
+        self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), self._calc)
 
     def _calc(self, context, out):
         self.plant.SetPositionsAndVelocities(self._ctx, self._state.Eval(context))
-        out.SetFromVector(self._frame.CalcPoseInWorld(self._ctx).GetAsMatrix34().ravel())
+        out.set_value(self._frame.CalcPoseInWorld(self._ctx))
 
 
 class ToeStubMonitor(LeafSystem):
