@@ -65,3 +65,47 @@ def test_typed_values_are_frozen_and_shared_by_copies():
         ref.side = "right"  # frozen
     assert copy.deepcopy(ref) is ref
     assert SwingFootReference.from_vector(ref.as_vector()) == ref
+
+
+def _typed_values():
+    from vbdrake.locomotion.systems import SupportPhase, SwingFootReference
+    from vbdrake.planning.systems import FieldLinearization
+    from vbdrake.servo.features import FeatureMeasurement
+
+    return [
+        SupportPhase.standing(), SupportPhase("single", "right", 0.3, 0.7, 4),
+        SupportPhase("double", None, 0.05, 0.1, 2),
+        SwingFootReference.none(),
+        SwingFootReference("right", [1.0, -0.1, 0.05, 0.2], [0.3, 0, 0.1, 0], [1.0, 0, -2.0, 0]),
+        FieldLinearization.stopped(), FieldLinearization(-2.9, [0.4, -1.2], 0.6, -0.8, -1, 0.17),
+        FeatureMeasurement.lost(),
+        FeatureMeasurement(np.arange(8.0).reshape(4, 2) / 10, [2.0, 2.1, 2.2, 2.3], True),
+    ]
+
+
+@pytest.mark.parametrize("value", _typed_values(), ids=lambda v: type(v).__name__)
+def test_a_named_vector_has_its_names_and_gives_the_value_back(value):
+    v = value.as_vector()
+    assert v.shape == (len(type(value).VECTOR_NAMES),)
+    assert type(value).from_vector(v) == value
+    b = DiagramBuilder()
+    src = b.AddSystem(ConstantValueSource(Value[object](value)))
+    log = log_output(src.get_output_port(), b, 0.1, "value")
+    sim = Simulator(b.Build())
+    sim.AdvanceTo(0.15)
+    np.testing.assert_array_equal(log.FindLog(sim.get_context()).data()[:, -1], v)
+
+
+def test_a_support_phase_names_its_feet():
+    from vbdrake.locomotion.systems import SupportPhase
+
+    single = SupportPhase("single", "left", 0.1, 0.7, 0)
+    assert single.stance == ("left",) and single.swing_side == "right"
+    assert single.support_code == 1.0 and not single.is_standing
+    walking = SupportPhase("double", None, 0.0, 0.1, 0)
+    assert walking.stance == ("left", "right") and walking.swing_side is None
+    assert not walking.is_standing and SupportPhase.standing().is_standing
+    with pytest.raises(ValueError, match="double support has no support side"):
+        SupportPhase("double", "left", 0.0, 0.1, 0)
+    with pytest.raises(ValueError, match="single support on 'left' or 'right'"):
+        SupportPhase("single", None, 0.0, 0.1, 0)

@@ -45,7 +45,9 @@ class WholeBodyController(LeafSystem):
 
     ``support_phase``: a :class:`~vbdrake.locomotion.systems.SupportPhase`;
     ``swing_foot_reference``: a :class:`~vbdrake.locomotion.systems.SwingFootReference` (the
-    generator's outputs of the same names). ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
+    generator's outputs of the same names).
+
+    ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
     generator's output of the same name): the orientation the swing sole turns to, to land
     flat on tilted ground; unconnected, the swing sole is held level.
     """
