@@ -2,9 +2,8 @@
 
 :class:`PlannerVectorField` reads the CoM position (optionally through a noisy localization)
 and outputs the linearization of theta* the MPC uses (a :class:`FieldLinearization`);
-:class:`VectorFieldPiece` is the
-pattern generator's piece with the vector-field term in its position QP and the heading and
-visibility terms in its orientation QP.
+:class:`VectorFieldPiece` is the pattern generator's piece with the vector-field term in its
+position QP and the heading and visibility terms in its orientation QP.
 """
 
 from __future__ import annotations
