@@ -26,7 +26,8 @@ from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.perception.heightmap import HeightGrid
 from vbdrake.planning.config import PlannerConfig
-from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
+from vbdrake.planning.systems import FieldLinearization, VectorFieldPiece
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.model import camera_pose, image_bounds, project
 from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
@@ -62,16 +63,20 @@ class PerfectFeatures(LeafSystem):
         super().__init__()
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._x = self.DeclareDiscreteState(13)
+        self._x = self.DeclareDiscreteState(len(FeatureMeasurement.VECTOR_NAMES))
         self.DeclarePeriodicDiscreteUpdateEvent(0.1, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareStateOutputPort("features", self._x)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()),
+            lambda context, out: out.set_value(FeatureMeasurement.from_vector(
+                context.get_discrete_state(self._x).get_value())),
+            prerequisites_of_calc={self.xd_ticket()})
 
     def _sample(self, context, discrete_state):
         c = self._com.Eval(context)
         s, Z, visible = features_at(c[:2], float(self._yaw.Eval(context)[0]))
         discrete_state.get_mutable_vector(self._x).SetFromVector(
-            np.r_[s.reshape(-1), Z, float(visible)])
+            FeatureMeasurement(s, Z, visible).as_vector())
 
 
 def board_map():
@@ -82,9 +87,8 @@ def board_map():
 
 
 def field_vector():
-    vf = np.zeros(VECTOR_FIELD_SIZE)
-    vf[VF_THETA0], vf[VF_SIGN], vf[VF_SPEED] = FIELD_HEADING, 1.0, 0.2
-    return vf
+    return FieldLinearization(theta0=FIELD_HEADING, gradient=np.zeros(2), sign=1.0, lateral=0.0,
+                              region=0, speed=0.2)
 
 
 def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
@@ -108,7 +112,7 @@ def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
     ref = b.AddSystem(ConstantVectorSource([0.2, 0.0, 0.0]))  # walk (the field sets the speed)
     b.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
     if "vector_field" in pieces_on:
-        vf = b.AddSystem(ConstantVectorSource(field_vector()))
+        vf = b.AddSystem(ConstantValueSource(Value[object](field_vector())))
         b.Connect(vf.get_output_port(), gen.GetInputPort("vector_field"))
     if "visual" in pieces_on:
         feat = b.AddNamedSystem("features", PerfectFeatures())
@@ -360,7 +364,7 @@ def test_exclusive_pieces_share_a_slot_one_at_a_time():
         # the velocity task turns at 0.3 rad/s; the field holds a heading of 0.05 rad
         b.Connect(b.AddSystem(ConstantVectorSource([0.1, 0.0, 0.3])).get_output_port(),
                   gen.get_reference_velocity_input_port())
-        b.Connect(b.AddSystem(ConstantVectorSource(field_vector())).get_output_port(),
+        b.Connect(b.AddSystem(ConstantValueSource(Value[object](field_vector()))).get_output_port(),
                   gen.GetInputPort("vector_field"))
         b.Connect(b.AddSystem(ConstantVectorSource([velocity_on])).get_output_port(),
                   gen.get_active_input_port("velocity"))

@@ -331,8 +331,10 @@ def _eval_vf(system, com_xy, yaw, t=0.0):
     if t > 0:
         sim.AdvanceTo(t)
     ctx = vf.GetMyContextFromRoot(sim.get_context())
-    return {name: np.array(vf.GetOutputPort(name).Eval(ctx))
-            for name in ("vector_field", "command", "localization", "status")}
+    out = {name: np.array(vf.GetOutputPort(name).Eval(ctx))
+           for name in ("command", "localization", "status")}
+    out["vector_field"] = vf.GetOutputPort("vector_field").Eval(ctx)  # a FieldLinearization
+    return out
 
 
 def test_vector_field_outputs_the_grid_linearization_at_the_com():
@@ -341,14 +343,15 @@ def test_vector_field_outputs_the_grid_linearization_at_the_com():
     s = grid().lookup(*q)
     out = _eval_vf(system, q, yaw=s.theta0)  # aligned: full speed
     vf = out["vector_field"]
-    np.testing.assert_allclose(vf[:3], [s.theta0, s.dtheta_dx, s.dtheta_dy], atol=1e-12)
-    assert (vf[3], vf[4], vf[5]) == (s.speed_sign, s.region, s.lateral)
-    assert vf[6] == pytest.approx(0.2)
+    np.testing.assert_allclose([vf.theta0, *vf.gradient], [s.theta0, s.dtheta_dx, s.dtheta_dy],
+                               atol=1e-12)
+    assert (vf.sign, vf.region, vf.lateral) == (s.speed_sign, s.region, s.lateral)
+    assert vf.speed == pytest.approx(0.2)
     np.testing.assert_allclose(out["localization"], [*q, s.theta0])
     assert out["command"][0] == pytest.approx(0.2 * s.speed_sign)
     # misaligned by more than align_stop: it turns in place (v = 0) but keeps stepping
     out = _eval_vf(_vf_system()[0], q, yaw=s.theta0 + 1.2)
-    assert out["vector_field"][6] == 0.0
+    assert out["vector_field"].speed == 0.0
     assert out["command"][2] < 0  # turning back towards theta0
 
 
@@ -397,7 +400,7 @@ def _estimate_system(valid_times=None, valid_values=None, pose=(1.3, 1.9, 0.0), 
     """A PlannerVectorField reading the ``pose_estimate`` input (localization="estimate"),
     com_state left unconnected, with a ``pose_valid`` schedule (ZOH) if given."""
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+    from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
     b = DiagramBuilder()
@@ -411,7 +414,9 @@ def _estimate_system(valid_times=None, valid_values=None, pose=(1.3, 1.9, 0.0), 
         v = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
             valid_times, np.array([valid_values], float))))
         b.Connect(v.get_output_port(), vf.GetInputPort("pose_valid"))
-    logs = {n: LogVectorOutput(vf.GetOutputPort(n), b, 0.1) for n in ("vector_field", "command")}
+    from vbdrake.values import log_output
+
+    logs = {n: log_output(vf.GetOutputPort(n), b, 0.1, n) for n in ("vector_field", "command")}
     return b.Build(), vf, logs
 
 
@@ -428,8 +433,9 @@ def test_estimate_localization_reads_the_pose_input():
     sim.Initialize()
     ctx = vf.GetMyContextFromRoot(sim.get_context())
     expected = vf.evaluate(q, 0, False, yaw_err, 0, yaw, False)
-    np.testing.assert_allclose(vf.GetOutputPort("vector_field").Eval(ctx), expected, atol=1e-12)
-    assert expected[0] == pytest.approx(s.theta0 - yaw_err)
+    np.testing.assert_allclose(vf.GetOutputPort("vector_field").Eval(ctx).as_vector(),
+                               expected.as_vector(), atol=1e-12)
+    assert expected.theta0 == pytest.approx(s.theta0 - yaw_err)
     np.testing.assert_allclose(vf.GetOutputPort("localization").Eval(ctx), [*q, yaw + yaw_err],
                                atol=1e-12)
     # the same field as the default localization's at the true CoM, without the yaw error
@@ -438,7 +444,8 @@ def test_estimate_localization_reads_the_pose_input():
     sim = Simulator(diagram)
     sim.Initialize()
     ctx = vf.GetMyContextFromRoot(sim.get_context())
-    np.testing.assert_array_equal(vf.GetOutputPort("vector_field").Eval(ctx), out["vector_field"])
+    np.testing.assert_array_equal(vf.GetOutputPort("vector_field").Eval(ctx).as_vector(),
+                                  out["vector_field"].as_vector())
     with pytest.raises(ValueError, match="localization"):
         PlannerVectorField([grid()], [GOAL], PlannerConfig(), localization="odometry")
 

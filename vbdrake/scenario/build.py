@@ -22,10 +22,11 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake.scenario.schema import Humanoid, Scenario, Velocity
+from vbdrake.values import log_output
 
 
 class Component:
@@ -113,10 +114,10 @@ class Assembly:
     def log(self, name: str, port, period: float | None = None):
         """Log ``port``: at the control rate as ``loggers[name]`` (a column source of
         trajectory.csv, as long as the other logs), at another ``period`` as
-        ``systems[name + "_log"]``."""
+        ``systems[name + "_log"]``. A typed port is logged as its named vector
+        (:func:`vbdrake.values.log_output`)."""
         dt = self.scenario.control_period
-        logger = LogVectorOutput(port, self.builder, period or dt)
-        logger.set_name(f"log_{name}")
+        logger = log_output(port, self.builder, period or dt, name)
         if period is None or abs(period - dt) < 1e-12:
             self.loggers[name] = logger
         else:
@@ -284,18 +285,15 @@ def push_schedule(scenario: Scenario):
 
 def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push_port,
                      **more) -> dict:
-    """The loggers :func:`trajectory_table` reads (every kind provides them), plus ``more``
-    (name -> output port), all at the control rate."""
+    """The loggers :func:`vbdrake.scenarios.trajectory_table` reads (every scenario has them),
+    plus ``more`` (name -> output port), all at the control rate
+    (:func:`vbdrake.values.log_output`: typed ports are logged as their named vectors)."""
     ports = {"com": com_port, "zmp": zmp_port, "com_ref": gen.GetOutputPort("com_reference"),
              "yaw": gen.GetOutputPort("trunk_yaw"), "phase": gen.GetOutputPort("support_phase"),
              "left": gen.GetOutputPort("left_foot_pose"),
              "right": gen.GetOutputPort("right_foot_pose"), "ref": ref_port, "push": push_port,
              **more}
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, dt)
-        loggers[name].set_name(f"log_{name}")
-    return loggers
+    return {name: log_output(port, builder, dt, name) for name, port in ports.items()}
 
 
 # ----------------------------------------------------------------------------------------

@@ -21,8 +21,10 @@ from vbdrake.locomotion.constraints import (
 )
 from vbdrake.locomotion.gait import plan_state_at
 from vbdrake.locomotion.pieces import Contribution, Piece
+from vbdrake.locomotion.systems import SupportPhase
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.model import (
     FinalStanceRestTerm,
     ImageVisibilityConstraint,
@@ -35,6 +37,7 @@ from vbdrake.servo.model import (
     mount_offset,
     rotate_features,
 )
+from vbdrake.values import pose_as_vector
 
 
 def head_camera(scene_graph, cam: CameraParameters) -> HeadFrame:
@@ -63,8 +66,8 @@ class VisualServoPiece(Piece):
     VisualFeatureTerm`), the walking speed bounded (forward its mean over a step,
     :class:`~vbdrake.locomotion.constraints.MeanVelocityLimit`; sideways the instantaneous velocity,
     :class:`~vbdrake.locomotion.constraints.ComVelocityLimit`, above the sway's peak), the predicted
-    features kept in the image (eq. 4.21). It declares the generator's input ``features``
-    (13: the FeatureEstimator's s (8), Z (4), visible (1)).
+    features kept in the image (eq. 4.21). It declares the generator's input ``features`` (a
+    :class:`~vbdrake.servo.features.FeatureMeasurement`, the FeatureEstimator's).
 
     It walks while the feature error is above the threshold; then it takes the step in
     progress and one more and stands in double support: those last footsteps are placed by
@@ -155,7 +158,8 @@ class VisualServoPiece(Piece):
     def declare(self, generator) -> None:
         if self._features_port is not None:
             raise ValueError(f"piece {self.name!r} already belongs to a generator")
-        self._features_port = generator.DeclareVectorInputPort("features", 13)
+        self._features_port = generator.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
 
     def initial_memory(self):
         return ServoMemory()
@@ -163,8 +167,8 @@ class VisualServoPiece(Piece):
     # -- each tick ------------------------------------------------------------------------
     def measurement(self, context):
         """(s (4, 2), Z (4,), visible) from the ``features`` input."""
-        f = np.asarray(self._features_port.Eval(context), float)
-        return f[:8].reshape(4, 2), f[8:12], bool(f[12] > 0.5)
+        f: FeatureMeasurement = self._features_port.Eval(context)
+        return f.s, f.Z, f.visible
 
     def feature_error(self, context) -> float:
         s, _, visible = self.measurement(context)
@@ -251,8 +255,9 @@ class DecoupledVisualServo(LeafSystem):
     the last sway period (two steps); the law uses e - (I - E). The reference is held between
     updates, clipped to ``v_max`` (the walking speed limits, the same as the coupled scheme's);
     it is zero (stop) once the error is below the threshold or the target is lost. Stopped
-    (``support_phase`` standing, the CoM at rest) with the error above the threshold again,
-    it servos again from a fresh sway estimate.
+    (``support_phase``, the generator's :class:`~vbdrake.locomotion.systems.SupportPhase`,
+    standing; the CoM at rest) with the error above the threshold again, it servos again from a
+    fresh sway estimate.
 
     ``interaction``: the estimate L_e^ of eq. 4.3-4.5 (:func:`~vbdrake.servo.model.
     interaction_estimate`). ``desired`` (default), L at s* and the depths Z* seen from the
@@ -278,10 +283,12 @@ class DecoupledVisualServo(LeafSystem):
         self.gain, self.period, self.converged_error = gain, period, converged_error
         self.v_max = np.asarray(v_max, float)
         self.n_sway = max(1, int(round(sway_period / period)))
-        self._features = self.DeclareVectorInputPort("features", 13)
+        self._features = self.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._phase = self.DeclareVectorInputPort("support_phase", 4)
+        self._phase = self.DeclareAbstractInputPort("support_phase",
+                                                    Value[object](SupportPhase.standing()))
         # State: v_ref (3), I (8), ring of the last n_sway I's (8 n), count, converged flag.
         self._n = 3 + 8 + 8 * self.n_sway + 2
         self._state = self.DeclareDiscreteState(np.zeros(self._n))
@@ -307,8 +314,8 @@ class DecoupledVisualServo(LeafSystem):
 
     def _update_servo(self, context, discrete_state, record):
         x = context.get_discrete_state(self._state).get_value().copy()
-        f = np.asarray(self._features.Eval(context), float)
-        s, Z, visible = f[:8].reshape(4, 2), f[8:12], f[12] > 0.5
+        f: FeatureMeasurement = self._features.Eval(context)
+        s, Z, visible = f.s, f.Z, f.visible
         v_ref, I = x[0:3], x[3:11]
         ring = x[11:11 + 8 * self.n_sway].reshape(self.n_sway, 8)
         count, done = int(x[-2]), x[-1] > 0.5
@@ -316,7 +323,7 @@ class DecoupledVisualServo(LeafSystem):
         if done and visible and np.linalg.norm(err) >= self.converged_error:
             c = self._com.Eval(context)
             ph = self._phase.Eval(context) if self._phase.HasValue(context) else None
-            standing = ph is not None and ph[0] == 0.0 and ph[2] < 0.0
+            standing = ph is not None and ph.is_standing
             if standing and math.hypot(c[3], c[4]) < 0.01:
                 x[:] = 0.0  # servo again: no reference, no sway integral, not converged
                 done, count = False, 0
@@ -372,34 +379,38 @@ class FeatureStabilizer(LeafSystem):
         input_ports: [features, X_WC, trunk_yaw]
         output_ports: [features]
 
-    Samples ``X_WC`` and the yaw at the FeatureEstimator's update times (same period and
-    offset): the features it then outputs are those of the image taken at that time.
+    ``features`` in and out: :class:`~vbdrake.servo.features.FeatureMeasurement` (lost
+    features pass unchanged); ``X_WC``: a ``RigidTransform``. Samples ``X_WC`` and the yaw at
+    the FeatureEstimator's update times (same period and offset): the features it then
+    outputs are those of the image taken at that time.
     """
 
     def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0):
         super().__init__()
         self.cam = cam
-        self._features = self.DeclareVectorInputPort("features", 13)
-        self._X = self.DeclareVectorInputPort("X_WC", 12)
+        self._features = self.DeclareAbstractInputPort(
+            "features", Value[object](FeatureMeasurement.lost()))
+        self._X = self.DeclareAbstractInputPort("X_WC", Value(RigidTransform()))
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
         self._state = self.DeclareDiscreteState(np.r_[np.eye(3, 4).ravel(), 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareVectorOutputPort("features", 13, self._calc)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc)
 
     def _sample(self, context, discrete_state):
-        x = np.r_[self._X.Eval(context), self._yaw.Eval(context)[0]]
+        x = np.r_[pose_as_vector(self._X.Eval(context)), self._yaw.Eval(context)[0]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _calc(self, context, out):
-        f = np.asarray(self._features.Eval(context), float).copy()
+        f: FeatureMeasurement = self._features.Eval(context)
         x = context.get_discrete_state(self._state).get_value()
-        if f[12] > 0.5:
+        if f.visible:
             R_WA = x[:12].reshape(3, 4)[:, :3]
             R_WB = rot_z(float(x[12])) @ self.cam.R_MC()
-            s, Z = rotate_features(f[:8].reshape(4, 2), f[8:12], R_WB.T @ R_WA)
-            f[:8], f[8:12] = s.reshape(-1), Z
-        out.SetFromVector(f)
+            s, Z = rotate_features(f.s, f.Z, R_WB.T @ R_WA)
+            f = FeatureMeasurement(s, Z, True)
+        out.set_value(f)
 
 
 class Occluder(LeafSystem):
