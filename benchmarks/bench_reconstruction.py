@@ -56,11 +56,12 @@ def stereo_times(frames, scenario) -> list[float]:
     cfg = scenario.reconstruction
     block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
     matcher = st.make_matcher(cfg.matcher, block, cfg.min_disparity, cfg.num_disparities)
-    fx = rx.intrinsics_of(cfg).fx
+    cam = scenario.robot.camera
+    fx = st.intrinsics_of(cam).fx
     out = []
     for f in frames:
         t0 = time.perf_counter()
-        st.depth_from_pair(matcher, f["left"], f["right"], cfg, fx)
+        st.depth_from_pair(matcher, f["left"], f["right"], cfg, fx, cam.baseline)
         out.append(1e3 * (time.perf_counter() - t0))
     return out
 
@@ -72,7 +73,7 @@ def surface_metrics(points, frames, scenario, volume_like):
     from vbdrake.perception import scenes
 
     cfg = scenario.reconstruction
-    intr = rx.intrinsics_of(cfg)
+    intr = st.intrinsics_of(scenario.robot.camera)
     boxes = scenes.scene_boxes(cfg)
     roi = rx.region_of_interest(points, frames, intr, cfg.roi_distance)
     d = np.abs(scenes.scene_signed_distance(points[roi], boxes))
@@ -90,7 +91,7 @@ def run_ours(frames, scenario, tracked: bool):
     from vbdrake.perception.mesh import volume_mesh
 
     cfg = scenario.reconstruction
-    intr = rx.intrinsics_of(cfg)
+    intr = st.intrinsics_of(scenario.robot.camera)
     lo, hi = rx.volume_bounds(scenario)
     vol = tsdf.TsdfVolume(lo, hi, cfg.voxel_size, cfg.truncation, cfg.max_weight)
     kf = tsdf.KinectFusion(intr, vol, frames[0]["X_WC"], sigma_depth=cfg.bilateral_sigma_depth,
@@ -121,7 +122,7 @@ def run_opencv(frames, scenario, tracked: bool, hashed: bool = False):
     from vbdrake.perception import experiment as rx
 
     cfg = scenario.reconstruction
-    intr = rx.intrinsics_of(cfg)
+    intr = st.intrinsics_of(scenario.robot.camera)
     lo, hi = rx.volume_bounds(scenario)
     res = np.ceil((hi - lo) / cfg.voxel_size).astype(int) + 1
     kind = cv2.VolumeType_HashTSDF if hashed else cv2.VolumeType_TSDF

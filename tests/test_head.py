@@ -23,7 +23,6 @@ def test_head_pose_is_the_mount_turned_with_the_trunk():
 
 def test_servo_camera_and_stereo_head_follow_the_same_formula():
     cam = CameraParameters()
-    cfg = load_scenario("reconstruct-stairs").reconstruction
     h = 0.814
     rng = np.random.default_rng(0)
     for x, y, yaw in rng.normal(size=(5, 3)):
@@ -32,9 +31,9 @@ def test_servo_camera_and_stereo_head_follow_the_same_formula():
         Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
         np.testing.assert_allclose(R, Rz @ cam.R_MC(), atol=1e-12)
         np.testing.assert_allclose(p, [x, y, h] + Rz @ mount_offset(cam), atol=1e-12)
-        X = st.X_WH_from_com([x, y, h], yaw, cfg, h)
-        np.testing.assert_allclose(X[:3, 3], [x + c * cfg.camera_forward,
-                                              y + s * cfg.camera_forward, cfg.camera_height])
+        # the stereo head rides the same mount: one camera model
+        X = st.X_WH_from_com([x, y, h], yaw, cam)
+        np.testing.assert_allclose(X[:3, 3], [x, y, h] + Rz @ mount_offset(cam), atol=1e-12)
 
 
 def test_head_frame_outputs_its_pose_and_the_cameras_poses():

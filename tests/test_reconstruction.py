@@ -121,15 +121,15 @@ def test_drake_depth_is_the_analytic_scene():
     z = image_array(built.plant.GetOutputPort("left_camera_depth").Eval(st_ctx))
     X = built.plant.GetOutputPort("X_WC_left_camera").Eval(st_ctx).GetAsMatrix4()
     assert X[0, 3] > 0.6  # the head moved with the CoM
-    oracle = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), X)
+    oracle = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(sc.robot.camera), X)
     near = np.isfinite(oracle) & (oracle < 4.0)
     assert near.mean() > 0.5
     assert np.median(np.abs(z[near] - oracle[near])) < 1e-4
     # The right camera is the left one moved B along the image x axis (rectified).
     Xr = X.copy()
-    Xr[:3, 3] += cfg.baseline * X[:3, 0]
+    Xr[:3, 3] += sc.robot.camera.baseline * X[:3, 0]
     zr = image_array(built.plant.GetOutputPort("right_camera_depth").Eval(st_ctx))
-    oracle_r = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), Xr)
+    oracle_r = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(sc.robot.camera), Xr)
     near = np.isfinite(oracle_r) & (oracle_r < 4.0)
     assert np.median(np.abs(zr[near] - oracle_r[near])) < 1e-4
 
@@ -143,7 +143,7 @@ def test_estimator_flags_a_frame_without_depth():
     from vbdrake.perception.systems import StereoFrame, TsdfEstimator
 
     sc = load_scenario("reconstruct-floor", ["reconstruction.width=160", "reconstruction.height=120"])
-    intr = intrinsics_of(sc.reconstruction)
+    intr = intrinsics_of(sc.robot.camera)
     X0 = initial_camera_pose(sc)
     est = TsdfEstimator(sc.reconstruction, intr, volume_bounds(sc), X0, 0.1, 0.01)
     sim = Simulator(est)

@@ -44,15 +44,9 @@ class ReconstructionConfig:
 
     travel: float = 2.0  # m the camera moves forward while reconstructing
 
-    # The stereo head: two RgbdSensors rectified by construction (same orientation, the right
-    # one B along the image x axis), on a head frame that follows the CoM.
-    width: int = 640
-    height: int = 480
-    fov_y_deg: float = 45.0
-    baseline: float = 0.14  # m (humanoid_model.CAMERA_BASELINE)
-    camera_pitch_deg: float = 32.0  # optical axis below the horizontal (CAMERA_PITCH)
-    camera_height: float = 1.40  # m, optical centres above the floor
-    camera_forward: float = 0.10  # m, optical centres ahead of the CoM
+    # The stereo head is the robot's (the one camera model, vbdrake.parameters.CameraParameters:
+    # intrinsics, baseline, pitch, mount; robot.camera in a scenario): two RgbdSensors rectified
+    # by construction (same orientation, the right one B along the image x axis).
     camera_period: float = 0.1  # s between stereo frames
     # Camera noise (thesis ch. 1: a walking robot's images are poor): Gaussian noise of
     # ``noise_sigma`` grey levels per image and a vertical motion blur of ``motion_blur_px``.
@@ -97,14 +91,12 @@ class ReconstructionConfig:
     def validate(self) -> None:
         if self.matcher not in MATCHERS:
             raise ValueError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
-        for name in ("travel", "fov_y_deg", "baseline", "camera_height", "camera_period",
+        for name in ("travel", "camera_period",
                      "voxel_size", "truncation", "max_weight", "max_depth", "roi_distance",
                      "heightmap_cell", "completeness_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if self.width < 16 or self.height < 16:
-            raise ValueError(f"width/height too small: {self.width}x{self.height}")
         if self.num_disparities <= 0 or self.num_disparities % 16:
             raise ValueError(f"num_disparities must be a positive multiple of 16, "
                              f"got {self.num_disparities}")

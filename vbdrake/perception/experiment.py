@@ -33,31 +33,32 @@ from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
 
 
-def intrinsics_of(cfg: ReconstructionConfig) -> st.Intrinsics:
-    return st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
+def intrinsics_of(cam) -> st.Intrinsics:
+    """The intrinsics of the camera model (:func:`vbdrake.perception.stereo.intrinsics_of`)."""
+    return st.intrinsics_of(cam)
 
 
 def initial_camera_pose(scenario) -> np.ndarray:
     """X_WC of the left camera at t = 0 (the robot standing at its initial CoM)."""
-    cfg = scenario.reconstruction
+    cam = scenario.robot.camera
     com = [scenario.initial_com[0], scenario.initial_com[1], scenario.walking.com_height]
-    return st.X_WH_from_com(com, scenario.initial_yaw, cfg, scenario.walking.com_height) @ st.X_HC(cfg, "left")
+    return st.X_WH_from_com(com, scenario.initial_yaw, cam) @ st.X_HC(cam, "left")
 
 
 def volume_bounds(scenario) -> tuple[np.ndarray, np.ndarray]:
     """The TSDF's box: the ground the camera sees within ``max_depth`` along the walk
     (forward along the initial yaw), from the floor to above the highest box."""
-    cfg = scenario.reconstruction
-    h = cfg.camera_height
+    cfg, cam = scenario.reconstruction, scenario.robot.camera
+    h = scenario.walking.com_height + cam.mount_z  # the optical centres above the floor
     reach = math.sqrt(max(cfg.max_depth ** 2 - h ** 2, 0.25))
-    pitch = math.radians(cfg.camera_pitch_deg)
-    half_fov = math.radians(cfg.fov_y_deg) / 2
+    pitch = cam.pitch
+    half_fov = cam.fov_y / 2
     near = h / math.tan(min(pitch + half_fov, math.radians(89.0)))
-    half_w = cfg.max_depth * cfg.width / cfg.height * math.tan(half_fov)
+    half_w = cfg.max_depth * cam.width / cam.height * math.tan(half_fov)
     x0, y0 = scenario.initial_com
     c, s = math.cos(scenario.initial_yaw), math.sin(scenario.initial_yaw)
-    fwd0 = cfg.camera_forward + near - 0.3
-    fwd1 = cfg.camera_forward + cfg.travel + reach
+    fwd0 = cam.mount_x + near - 0.3
+    fwd1 = cam.mount_x + cfg.travel + reach
     corners = np.array([[x0 + c * f - s * w, y0 + s * f + c * w] for f in (fwd0, fwd1)
                         for w in (-half_w, half_w)])
     top = max([b.center[2] + b.size[2] / 2 for b in scenes.scene_boxes(scenario.scene)] + [0.0])
@@ -107,7 +108,7 @@ def evaluate(scenario, built) -> dict:
     from vbdrake.perception.mesh import volume_mesh
 
     cfg = scenario.reconstruction
-    intr = intrinsics_of(cfg)
+    intr = intrinsics_of(scenario.robot.camera)
     est = built.systems["tsdf_estimator"]
     rec = built.systems["recorder"]
     stereo = built.systems["stereo"]

@@ -77,25 +77,31 @@ def camera_rotation_in_head(pitch: float) -> np.ndarray:
     return np.column_stack([x_C, np.cross(z_C, x_C), z_C])
 
 
-def X_HC(cfg: ReconstructionConfig, side: str) -> np.ndarray:
-    """Pose (4x4) of the left or right camera in the head frame."""
+def X_HC(cam, side: str) -> np.ndarray:
+    """Pose (4x4) of the left or right camera of the stereo pair in the head frame (``cam``:
+    the robot's camera model, :class:`~vbdrake.parameters.CameraParameters`: its pitch and
+    baseline, the pair centred on the mount)."""
     X = np.eye(4)
-    X[:3, :3] = camera_rotation_in_head(math.radians(cfg.camera_pitch_deg))
-    X[1, 3] = cfg.baseline / 2 if side == "left" else -cfg.baseline / 2
+    X[:3, :3] = camera_rotation_in_head(cam.pitch)
+    X[1, 3] = cam.baseline / 2 if side == "left" else -cam.baseline / 2
     return X
 
 
-def head_mount(cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
-    """The stereo head's mount offset in the trunk frame: ``camera_forward`` ahead of the CoM,
-    at ``camera_height`` above the floor when the CoM is at ``com_height``."""
-    return np.array([cfg.camera_forward, 0.0, cfg.camera_height - com_height])
+def head_mount(cam) -> np.ndarray:
+    """The stereo head's mount in the trunk frame (from the CoM): the camera model's."""
+    return np.array([cam.mount_x, cam.mount_y, cam.mount_z])
 
 
-def X_WH_from_com(com_xyz, yaw: float, cfg: ReconstructionConfig, com_height: float) -> np.ndarray:
+def X_WH_from_com(com_xyz, yaw: float, cam) -> np.ndarray:
     """The stereo head's pose (:func:`vbdrake.head.head_pose` with :func:`head_mount`)."""
     from vbdrake.head import head_pose
 
-    return head_pose(com_xyz, yaw, head_mount(cfg, com_height))
+    return head_pose(com_xyz, yaw, head_mount(cam))
+
+
+def intrinsics_of(cam) -> "Intrinsics":
+    """The pinhole intrinsics of the camera model (Drake's ``CameraInfo(width, height, fov_y)``)."""
+    return Intrinsics.from_fov(cam.width, cam.height, cam.fov_y)
 
 
 # ----------------------------------------------------------------------------------------
@@ -187,11 +193,11 @@ def remove_depth_edges(depth: np.ndarray, jump: float = 0.03) -> np.ndarray:
 
 
 def depth_from_pair(matcher, left: np.ndarray, right: np.ndarray, cfg: ReconstructionConfig,
-                    fx: float) -> tuple[np.ndarray, np.ndarray]:
+                    fx: float, baseline: float) -> tuple[np.ndarray, np.ndarray]:
     """The stereo stage of one rectified grey pair: (disparity (px), depth (m)), NaN unknown,
     beyond ``cfg.max_depth`` and at depth edges dropped (:class:`StereoDepth`'s output)."""
     disp = compute_disparity(matcher, left, right, cfg.min_disparity)
-    depth = depth_from_disparity(disp, fx, cfg.baseline, cfg.max_depth)
+    depth = depth_from_disparity(disp, fx, baseline, cfg.max_depth)
     return disp, remove_depth_edges(depth, cfg.depth_edge_jump)
 
 

@@ -17,6 +17,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from vbdrake.parameters import CameraParameters
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.perception.heightmap import HeightGrid
@@ -62,10 +63,12 @@ class StereoDepth(LeafSystem):
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
-                 offset: float, seed: int = 0):
+                 offset: float, seed: int = 0, baseline: float | None = None):
         super().__init__()
         self._cfg = cfg
         self._intr = intr
+        # the pair's baseline (m): the camera model's (vbdrake.parameters.CameraParameters)
+        self._baseline = CameraParameters().baseline if baseline is None else float(baseline)
         block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
         self._matcher = st.make_matcher(cfg.matcher, block, cfg.min_disparity, cfg.num_disparities)
         self._rng = np.random.default_rng(seed)
@@ -95,7 +98,8 @@ class StereoDepth(LeafSystem):
             gl = st.degrade(gl, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
             gr = st.degrade(gr, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
         t0 = time.perf_counter()
-        disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx)
+        disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx,
+                                         self._baseline)
         self.stereo_ms.append(1e3 * (time.perf_counter() - t0))
         return StereoFrame(math.nan, disp, depth, gl, gr)
 
@@ -257,10 +261,11 @@ class FrameRecorder(LeafSystem):
     stereo depth when ``keep_images`` (for the benchmark's replay). Publishes only."""
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
-                 offset: float, keep_images: bool = False):
+                 offset: float, keep_images: bool = False, baseline: float | None = None):
         super().__init__()
         from pydrake.systems.sensors import ImageDepth32F
 
+        self._baseline = CameraParameters().baseline if baseline is None else float(baseline)
         self._cfg = cfg
         self._intr = intr
         self._keep = keep_images
@@ -278,7 +283,7 @@ class FrameRecorder(LeafSystem):
         X = self._X.Eval(context).GetAsMatrix4()
         z = image_array(self._depth.Eval(context)).astype(np.float32)
         z[~np.isfinite(z) | (z <= 0)] = np.nan
-        bad, density = st.bad_pixel_rate(frame.disparity, z, self._intr.fx, self._cfg.baseline,
+        bad, density = st.bad_pixel_rate(frame.disparity, z, self._intr.fx, self._baseline,
                                          1.0, self._cfg.max_depth)
         rec = {"t": frame.t, "X_WC": X, "depth_true_half": z[::2, ::2].copy(),
                "bad_pixel_rate": bad, "stereo_density": density}

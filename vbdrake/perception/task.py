@@ -23,24 +23,29 @@ from vbdrake.scenario.build import Component
 
 
 class StereoPerception(Component):
+    @property
+    def camera(self):
+        """The robot's camera model (:class:`~vbdrake.parameters.CameraParameters`)."""
+        return self.scenario.robot.camera
+
     def intrinsics(self):
         from vbdrake.perception import stereo as st
 
-        cfg = self.config
-        return st.Intrinsics.from_fov(cfg.width, cfg.height, math.radians(cfg.fov_y_deg))
+        return st.intrinsics_of(self.camera)
 
     def cameras(self, asm):
         from vbdrake.perception import stereo as st
         from vbdrake.stations import CameraMount
 
-        cfg, info = self.config, self.intrinsics().camera_info()
+        info = self.intrinsics().camera_info()
         if asm.humanoid:
             from vbdrake.control import humanoid_model as hm
 
             return [CameraMount("left_camera", info, frame=hm.LEFT_CAMERA),
                     CameraMount("right_camera", info, frame=hm.RIGHT_CAMERA)]
-        mount = st.head_mount(cfg, self.scenario.walking.com_height)
-        return [CameraMount(f"{side}_camera", info, X_HC=st.X_HC(cfg, side), head_mount=mount)
+        mount = st.head_mount(self.camera)
+        return [CameraMount(f"{side}_camera", info, X_HC=st.X_HC(self.camera, side),
+                            head_mount=mount)
                 for side in ("left", "right")]
 
     def timing(self, asm) -> tuple[float, float]:
@@ -59,8 +64,8 @@ class StereoPerception(Component):
         intr = self.intrinsics()
         period = cfg.camera_period
         offset, fusion = self.timing(asm)
-        stereo = b.AddNamedSystem("stereo_depth", StereoDepth(cfg, intr, period, offset,
-                                                              seed=sc.seed))
+        stereo = b.AddNamedSystem("stereo_depth", StereoDepth(
+            cfg, intr, period, offset, seed=sc.seed, baseline=self.camera.baseline))
         b.Connect(asm.port("left_camera_rgb"), stereo.GetInputPort("left_image"))
         b.Connect(asm.port("right_camera_rgb"), stereo.GetInputPort("right_image"))
         if asm.humanoid:
@@ -88,7 +93,8 @@ class StereoPerception(Component):
         asm.systems["heightmap"] = est.GetOutputPort("heightmap")
         if cfg.evaluate:
             rec = b.AddNamedSystem("frame_recorder", FrameRecorder(
-                cfg, intr, period, fusion, keep_images=cfg.record_frames))
+                cfg, intr, period, fusion, keep_images=cfg.record_frames,
+                baseline=self.camera.baseline))
             b.Connect(asm.port("X_WC_left_camera"), rec.GetInputPort("X_WC_true"))
             b.Connect(asm.port("left_camera_depth"), rec.GetInputPort("depth_true"))
             b.Connect(stereo.GetOutputPort("frame"), rec.GetInputPort("stereo_frame"))

@@ -26,7 +26,7 @@ import math
 import typing
 
 from vbdrake.locomotion.footholds import FootholdParameters
-from vbdrake.parameters import WalkingParameters
+from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
 from vbdrake.perception.config import ReconstructionConfig, SceneObject, StairsConfig
 from vbdrake.servo.features import PosterConfig
@@ -42,6 +42,9 @@ class Reduced:
     a head frame that follows its CoM and trunk yaw."""
 
     closed_loop: bool = True  # the generator reads the measured CoM (False: its own plan)
+    # The head camera (the one camera model: intrinsics, the stereo baseline, pitch and mount on
+    # the head frame, for the servo's camera and the stereo pair alike).
+    camera: CameraParameters = dc.field(default_factory=CameraParameters)
     # Fell: CoM farther than this from the support feet (the reduced model has no ground).
     fall_distance: float = 0.6
 
@@ -51,6 +54,9 @@ class Humanoid:
     """The MultibodyPlant humanoid held by the whole-body controller."""
 
     plant_time_step: float = 0.001  # s, MultibodyPlant discrete step (SAP)
+    # The head cameras' intrinsics (the one camera model); where they sit, their baseline and
+    # pitch are the model's camera frames (made from the same model's defaults).
+    camera: CameraParameters = dc.field(default_factory=CameraParameters)
     controller_period: float = 0.001  # s, whole-body QP rate (1 ms or 2 ms)
     # The neck tilts the head down (deg) so that the stereo pair sees the ground from about
     # 0.3 m ahead of the feet (the cameras' own 32 deg pitch alone starts the view 1 m ahead).

@@ -32,9 +32,8 @@ def target_poster(scenario):
 
 class MarkerPerception(Component):
     def camera_model(self):
-        from vbdrake.parameters import CameraParameters
-
-        return CameraParameters()
+        """The robot's camera model (:class:`~vbdrake.parameters.CameraParameters`)."""
+        return self.scenario.robot.camera
 
     def cameras(self, asm):
         from pydrake.systems.sensors import CameraInfo
