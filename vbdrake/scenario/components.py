@@ -219,8 +219,9 @@ class HumanoidRobot(Component):
 
 
 class VelocityTask(Component):
-    """Track the reference velocity (eq. 3.14): the commands as a piecewise-constant source on
-    the generator's ``reference_velocity``, the velocity piece in the generator."""
+    """Track the reference velocity (eq. 3.14): the velocity piece in the generator, and on its
+    ``reference_velocity`` input the system :meth:`reference_source` makes (here the commands,
+    piecewise constant; :class:`vbdrake.drive.DriveTask`: Meshcat sliders)."""
 
     drives_reference = True
 
@@ -229,11 +230,15 @@ class VelocityTask(Component):
 
         return [VelocityPiece()]
 
-    def add(self, asm):
+    def reference_source(self, asm):
+        """The system whose one output port is the reference velocity (vx, vy, yaw rate)."""
         from vbdrake.scenarios import zoh_source
 
         sched = command_schedule(self.config)
-        asm.reference = asm.builder.AddNamedSystem(
-            "reference_velocity", zoh_source([t for t, _ in sched], [v for _, v in sched]))
+        return zoh_source([t for t, _ in sched], [v for _, v in sched])
+
+    def add(self, asm):
+        asm.reference = asm.builder.AddNamedSystem("reference_velocity",
+                                                   self.reference_source(asm))
         asm.builder.Connect(asm.reference.get_output_port(),
                             asm.generator.get_reference_velocity_input_port())
