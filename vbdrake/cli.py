@@ -1,4 +1,5 @@
-"""``vbdrake list | run NAME [--set KEY=VALUE ...] [--out DIR] [--realtime] | sweep NAME ...``.
+"""``vbdrake list | run NAME [--set KEY=VALUE ...] [--out DIR] [--realtime] | sweep NAME ...
+| drive [reduced|humanoid] [--duration S]``.
 
 Exit codes: 0 ok; 1 a run that fell or failed (``vbdrake sweep``: a run not ok, unless
 ``--allow-failures``); 2 bad input (the scenario, an override, ``--out``); 3 an internal error
@@ -24,24 +25,53 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from vbdrake.scenarios import check_run_folder, load_scenario, run_scenario
+    from vbdrake.scenarios import load_scenario
 
     try:
         scenario = load_scenario(args.name, args.set or [])
-        out = Path(args.out or Path("runs") / scenario.name)
+    except ValueError as exc:
+        print(f"vbdrake: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return _run(scenario, args.out, with_meshcat=not args.no_meshcat, realtime=args.realtime,
+                quiet=args.quiet)
+
+
+def _cmd_drive(args) -> int:
+    from vbdrake.drive import drive_scenario, key_help
+
+    sets = list(args.set or [])
+    if args.duration is not None:
+        sets.append(f"duration={args.duration}")
+    try:
+        scenario = drive_scenario(args.robot, sets)
+    except ValueError as exc:
+        print(f"vbdrake: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"vbdrake drive {args.robot}: the sliders set the reference velocity for "
+          f"{scenario.duration:g} s (Ctrl-C ends it); {key_help()}", flush=True)
+    return _run(scenario, args.out, with_meshcat=True, realtime=True, quiet=args.quiet)
+
+
+def _run(scenario, out_arg, with_meshcat: bool, realtime: bool, quiet: bool) -> int:
+    """Run ``scenario`` into ``out_arg`` (default runs/NAME), print its summary; the exit
+    code."""
+    from vbdrake.scenarios import check_run_folder, run_scenario
+
+    try:
+        out = Path(out_arg or Path("runs") / scenario.name)
         check_run_folder(out)  # before Meshcat starts
     except ValueError as exc:
         print(f"vbdrake: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     meshcat = None
-    if not args.no_meshcat:
+    if with_meshcat:
         from pydrake.geometry import Meshcat
 
         meshcat = Meshcat()
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser to watch)", flush=True)
     try:
-        metrics = run_scenario(scenario, out, meshcat=meshcat, realtime=args.realtime,
-                               progress=not args.quiet)
+        metrics = run_scenario(scenario, out, meshcat=meshcat, realtime=realtime,
+                               progress=not quiet)
     except KeyboardInterrupt as exc:
         where = getattr(exc, "vbdrake_run_dir", None)
         kept = f": {out}/ is as it was; the partial run is in {where}/" if where else ""
@@ -111,6 +141,21 @@ def main(argv=None) -> int:
     p_run.add_argument("--no-meshcat", action="store_true", help="no Meshcat and no replay.html")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     p_run.set_defaults(func=_cmd_run)
+    p_drive = sub.add_parser(
+        "drive", help="walk the robot in real time where Meshcat's sliders point it",
+        description="Walk the robot in real time: Meshcat sliders (and the keys W/S, A/D, Q/E) "
+                    "set the reference velocity (vx, vy, yaw rate) within the walking "
+                    "envelope; the Stop button (space) sets them to zero. Writes the run's "
+                    "folder like vbdrake run.")
+    p_drive.add_argument("robot", nargs="?", default="reduced", choices=["reduced", "humanoid"],
+                         help="the cart-table robot (default) or the MultibodyPlant humanoid")
+    p_drive.add_argument("--duration", type=float, metavar="S",
+                         help="simulated seconds (default: the scenario's, 120)")
+    p_drive.add_argument("--set", action="append", metavar="KEY=VALUE",
+                         help="override a field of diagrams/drive-ROBOT.yaml (repeatable)")
+    p_drive.add_argument("--out", help="output folder (default runs/drive-ROBOT)")
+    p_drive.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_drive.set_defaults(func=_cmd_drive)
     from vbdrake.campaign import add_sweep_parser  # vbdrake sweep: seeds x grids, on Ray
 
     add_sweep_parser(sub)

@@ -14,14 +14,16 @@ from vbdrake.scenario.build import Component, command_schedule
 
 def registry() -> dict:
     """Schema type -> its component class."""
+    from vbdrake.drive import DriveTask
     from vbdrake.perception.task import FootholdConstraint, StereoPerception
     from vbdrake.planning.task import PlannerTask
     from vbdrake.scenario import schema as s
     from vbdrake.servo.task import MarkerPerception, ServoTask
 
     return {s.Reduced: ReducedRobot, s.Humanoid: HumanoidRobot, s.Velocity: VelocityTask,
-            s.Planner: PlannerTask, s.Servo: ServoTask, s.MarkerFeatures: MarkerPerception,
-            s.StereoTsdf: StereoPerception, s.Footholds: FootholdConstraint}
+            s.Planner: PlannerTask, s.Servo: ServoTask, s.Drive: DriveTask,
+            s.MarkerFeatures: MarkerPerception, s.StereoTsdf: StereoPerception,
+            s.Footholds: FootholdConstraint}
 
 
 class ReducedRobot(Component):

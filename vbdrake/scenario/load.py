@@ -48,7 +48,7 @@ ALIASES = {
     "rough.map_height_bias": ("constraints[{i}].map_height_bias", "Footholds"),
 }
 # the list each tag lives in, and the tag an untagged item of that list is (the first member)
-LISTS = {"Velocity": "tasks", "Planner": "tasks", "Servo": "tasks",
+LISTS = {"Velocity": "tasks", "Planner": "tasks", "Servo": "tasks", "Drive": "tasks",
          "MarkerFeatures": "perception", "StereoTsdf": "perception", "Footholds": "constraints"}
 UNTAGGED = {"tasks": "Velocity", "perception": "MarkerFeatures", "constraints": "Footholds"}
 

@@ -154,6 +154,34 @@ class Velocity:
             times[c.t] = i
 
 
+# The walking envelope a driven robot is held in (vbdrake drive): (min, max) of the reference
+# velocity's vx (m/s), vy (m/s) and yaw rate (rad/s), robot frame.
+DRIVE_ENVELOPE = {"vx": (-0.15, 0.3), "vy": (-0.1, 0.1), "yaw_rate": (-0.3, 0.3)}
+
+
+@dc.dataclass
+class Drive:
+    """Track the reference velocity the user sets live (``vbdrake drive``, :mod:`vbdrake.drive`):
+    the velocity task with its source, the ``commands``, replaced by Meshcat sliders (vx, vy,
+    yaw rate) read every ``period`` s. Each slider spans its range (min, max), within
+    :data:`DRIVE_ENVELOPE`; zero on every slider is a stop (in double support)."""
+
+    vx: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["vx"]))
+    vy: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["vy"]))
+    yaw_rate: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["yaw_rate"]))
+    period: float = 0.05  # s, how often the sliders are read
+
+    def validate(self) -> None:
+        for name, (lo_max, hi_max) in DRIVE_ENVELOPE.items():
+            r = getattr(self, name)
+            if not (len(r) == 2 and all(math.isfinite(x) for x in r)
+                    and lo_max <= r[0] <= 0.0 <= r[1] <= hi_max):
+                raise ValueError(f"{name} must be (min, max) with {lo_max} <= min <= 0 <= max "
+                                 f"<= {hi_max} (the walking envelope), got {r!r}")
+        if not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"period must be a positive number, got {self.period!r}")
+
+
 @dc.dataclass
 class Planner(PlannerConfig):
     """Walk the vector field of the shortest paths that keep the landmark in view (ch. 5)."""
@@ -165,7 +193,7 @@ class Servo(ServoConfig):
     decoupled (Dune et al.) or both compared."""
 
 
-Task = typing.Union[Velocity, Planner, Servo]
+Task = typing.Union[Velocity, Planner, Servo, Drive]
 
 
 # ----------------------------------------------------------------------------------------
