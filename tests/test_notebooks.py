@@ -4,7 +4,9 @@ Jupyter is not needed: a notebook is nbformat 4 JSON. Its code cells (without th
 start with an IPython magic, ``%`` or ``!``, or are tagged ``skip-test``) are written to one
 script, run in a subprocess (``sys.executable``) from the notebook's folder with
 ``VBDRAKE_NOTEBOOK_TEST=1`` (the notebook shortens its run; it checks its own results with
-asserts) and ``MPLBACKEND=Agg``.
+asserts) and ``MPLBACKEND=Agg``. The script is executed as a kernel runs cells: its
+``__main__`` has no ``__file__``, so the processes a notebook starts with multiprocessing's
+spawn or forkserver (a campaign's process pool) do not import it again.
 """
 
 from __future__ import annotations
@@ -71,7 +73,8 @@ def test_notebook_runs(name: str, tmp_path: Path):
     script.write_text(notebook_script(load(name)), encoding="utf-8")
     env = dict(os.environ, VBDRAKE_NOTEBOOK_TEST="1", MPLBACKEND="Agg",
                PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
-    proc = subprocess.run([sys.executable, str(script)], cwd=TUTORIALS_DIR, env=env,
+    run = f"exec(compile(open({str(script)!r}).read(), {str(script)!r}, 'exec'))"
+    proc = subprocess.run([sys.executable, "-c", run], cwd=TUTORIALS_DIR, env=env,
                           capture_output=True, text=True, timeout=TIMEOUT_S)
     if proc.returncode != 0:
         pytest.fail(f"{name} (as {script}) exited with {proc.returncode}\n--- stderr\n"
