@@ -36,10 +36,10 @@ def meshcat():
     return Meshcat()
 
 
-def click_stop(meshcat):
+def click(meshcat, button=drive.STOP_BUTTON):
+    """What a browser sends when the button is clicked (or its key pressed)."""
     msgpack = pytest.importorskip("msgpack")
-    meshcat._InjectWebsocketMessage(
-        message=msgpack.packb({"type": "button", "name": drive.STOP_BUTTON}))
+    meshcat._InjectWebsocketMessage(message=msgpack.packb({"type": "button", "name": button}))
 
 
 def set_sliders(meshcat, v):
@@ -61,7 +61,7 @@ def drive_run(meshcat, robot: str, plan, duration: float):
     for t, v in plan[1:]:
         simulator.AdvanceTo(t)
         if v is None:
-            click_stop(meshcat)
+            click(meshcat)
         else:
             set_sliders(meshcat, v)
     simulator.AdvanceTo(duration)
@@ -132,7 +132,7 @@ def test_humanoid_walks_where_the_sliders_point_and_stops(meshcat):
     assert rd.systems["wbc"].failures == 0
 
 
-def test_sliders_hold_the_envelope_and_the_stop_button_zeroes_them(meshcat):
+def test_sliders_hold_the_envelope_stop_zeroes_them_end_ends(meshcat):
     cmd = drive.MeshcatVelocityCommand(meshcat, period=0.05)
     assert cmd.num_input_ports() == 0 and cmd.num_output_ports() == 1
     context = cmd.CreateDefaultContext()
@@ -146,13 +146,17 @@ def test_sliders_hold_the_envelope_and_the_stop_button_zeroes_them(meshcat):
         meshcat.SetSliderValue(name, -big)
     simulator.AdvanceTo(0.06)
     assert out.Eval(context) == pytest.approx([-0.15, -0.1, -0.3])
-    click_stop(meshcat)
+    click(meshcat)
     simulator.AdvanceTo(0.11)
     assert out.Eval(context) == pytest.approx([0.0, 0.0, 0.0])
     assert [meshcat.GetSliderValue(n) for n in SLIDERS] == [0.0, 0.0, 0.0]
     set_sliders(meshcat, (0.3, 0.0, 0.0))  # the button is read once per click
     simulator.AdvanceTo(0.16)
     assert out.Eval(context) == pytest.approx([0.3, 0.0, 0.0])
+    click(meshcat, drive.END_BUTTON)  # the next update ends the simulation
+    status = simulator.AdvanceTo(10.0)
+    assert status.reason() == status.ReturnReason.kReachedTerminationCondition
+    assert context.get_time() == pytest.approx(0.2)
 
 
 def test_drive_needs_meshcat():
@@ -180,3 +184,64 @@ def test_vbdrake_drive_runs_in_real_time(tmp_path):
     assert metrics["steps"] == 0  # the sliders at zero: the robot stands
     assert metrics["drive_segments"][0]["command"] == [0.0, 0.0, 0.0]
     assert (out / "replay.html").is_file()
+
+
+def browser_click(ws_url: str, button: str) -> None:
+    """Click ``button`` as a browser does: a websocket message to Meshcat's server (a minimal
+    RFC 6455 client; Meshcat's own methods may only be called from its owner's thread)."""
+    import base64
+    import socket
+    import struct
+    import time
+    import urllib.parse
+
+    msgpack = pytest.importorskip("msgpack")
+    url = urllib.parse.urlparse(ws_url)
+    payload = msgpack.packb({"type": "button", "name": button})
+    with socket.create_connection((url.hostname, url.port), timeout=10) as sock:
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f"GET {url.path or '/'} HTTP/1.1\r\nHost: {url.netloc}\r\n"
+                      f"Upgrade: websocket\r\nConnection: Upgrade\r\n"
+                      f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += sock.recv(4096)
+        assert b" 101 " in head.split(b"\r\n")[0], head[:200]
+        mask = os.urandom(4)
+        assert len(payload) < 126
+        frame = bytes([0x82, 0x80 | len(payload)]) + mask + bytes(
+            b ^ mask[i % 4] for i, b in enumerate(payload))
+        sock.sendall(frame)
+        time.sleep(0.2)  # let the server read it before the connection goes
+        sock.sendall(bytes([0x88, 0x80]) + os.urandom(4))  # close
+
+
+def test_end_the_run_button_ends_a_real_time_run_with_its_files(meshcat, tmp_path):
+    import threading
+
+    from vbdrake.scenarios import run_scenario
+
+    done = threading.Event()
+    errors = []
+    ws_url = meshcat.ws_url()
+
+    def keep_clicking():  # every 0.5 s of wall time: the first click after the start ends it
+        try:
+            while not done.wait(0.5):
+                browser_click(ws_url, drive.END_BUTTON)
+        except BaseException as exc:  # noqa: BLE001  (reported by the test)
+            errors.append(exc)
+
+    clicker = threading.Thread(target=keep_clicking, daemon=True)
+    clicker.start()
+    try:
+        sc = drive.drive_scenario("reduced", ["duration=60"])
+        metrics = run_scenario(sc, tmp_path / "run", meshcat=meshcat, realtime=True,
+                               progress=False, plots=False)
+    finally:
+        done.set()
+        clicker.join(10.0)
+    assert not errors, errors
+    assert metrics["status"] == "ok" and metrics["sim_time_s"] < 5.0, metrics["sim_time_s"]
+    assert (tmp_path / "run" / "trajectory.csv").is_file()
+    assert (tmp_path / "run" / "replay.html").is_file()

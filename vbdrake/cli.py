@@ -48,7 +48,7 @@ def _cmd_drive(args) -> int:
         print(f"vbdrake: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print(f"vbdrake drive {args.robot}: the sliders set the reference velocity for "
-          f"{scenario.duration:g} s (Ctrl-C ends it); {key_help()}", flush=True)
+          f"{scenario.duration:g} s, or until End the run is clicked; {key_help()}", flush=True)
     return _run(scenario, args.out, with_meshcat=True, realtime=True, quiet=args.quiet)
 
 
@@ -145,8 +145,8 @@ def main(argv=None) -> int:
         "drive", help="walk the robot in real time where Meshcat's sliders point it",
         description="Walk the robot in real time: Meshcat sliders (and the keys W/S, A/D, Q/E) "
                     "set the reference velocity (vx, vy, yaw rate) within the walking "
-                    "envelope; the Stop button (space) sets them to zero. Writes the run's "
-                    "folder like vbdrake run.")
+                    "envelope; the Stop button (space) sets them to zero, End the run (Esc) "
+                    "ends it. Writes the run's folder like vbdrake run.")
     p_drive.add_argument("robot", nargs="?", default="reduced", choices=["reduced", "humanoid"],
                          help="the cart-table robot (default) or the MultibodyPlant humanoid")
     p_drive.add_argument("--duration", type=float, metavar="S",

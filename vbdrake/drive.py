@@ -3,14 +3,17 @@
 Three Meshcat sliders set the reference velocity (vx, vy, yaw rate, in the robot frame) within
 the walking envelope (:data:`vbdrake.scenario.schema.DRIVE_ENVELOPE`: vx -0.15..0.3 m/s, vy
 -0.1..0.1 m/s, yaw rate -0.3..0.3 rad/s); the robot walks that way while they are off zero and
-stops in double support when they are all back at zero. The **Stop** button sets them to zero.
-The keyboard moves them by one step a key press (the Meshcat page must have the focus):
+stops in double support when they are all back at zero. The **Stop** button sets them to zero;
+**End the run** ends the simulation there (the run's files are written as at the end of its
+duration; Ctrl-C instead interrupts it, and an interrupted run keeps no trajectory). The
+keyboard moves the sliders by one step a key press (the Meshcat page must have the focus):
 
 ======================  ======================
 W / S                   vx up / down (forward / backward)
 A / D                   vy up / down (to the left / to the right)
 Q / E                   yaw rate up / down (turn left / turn right)
 space                   Stop: every slider back to zero
+Escape                  End the run
 ======================  ======================
 
 It is the project's one build (:func:`vbdrake.scenario.build.build`) on the scenarios
@@ -19,7 +22,7 @@ It is the project's one build (:func:`vbdrake.scenario.build.build`) on the scen
 generator) with its reference source, the commands, replaced by
 :class:`MeshcatVelocityCommand` (:meth:`DriveTask.reference_source`). ``vbdrake drive`` runs it
 with :func:`vbdrake.scenarios.run_scenario`, the Simulator's target realtime rate 1, for
-``--duration`` simulated seconds (or until the robot falls, or Ctrl-C), and leaves the run's
+``--duration`` simulated seconds (or until the robot falls, or End the run), and leaves the run's
 folder (``runs/drive-<robot>``: trajectory.csv with the commands as ``ref_*``, metrics.json
 with ``drive_segments``, the plots, replay.html).
 
@@ -33,7 +36,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from vbdrake.scenario.components import VelocityTask
 from vbdrake.scenario.schema import DRIVE_ENVELOPE
@@ -47,6 +50,8 @@ SLIDERS = (
 )
 STOP_BUTTON = "Stop (space)"
 STOP_KEY = "Space"
+END_BUTTON = "End the run (Esc)"
+END_KEY = "Escape"
 ROBOTS = ("reduced", "humanoid")
 
 
@@ -61,9 +66,11 @@ class MeshcatVelocityCommand(LeafSystem):
     Every ``period`` s (and at initialization) a discrete update reads the sliders into the
     state, clipped to ``limits`` ({"vx": (min, max), "vy": ..., "yaw_rate": ...}); the output
     is that state (it depends on nothing else: no feedthrough). A click of the Stop button
-    since the last update (the click count is state too) sets the sliders and the command to
-    zero. Constructing it adds the sliders (at zero) and the button to ``meshcat``, replacing
-    any of the same names (a second run in one Meshcat).
+    since the last update (the click counts are state too) sets the sliders and the command to
+    zero; a click of End the run makes that update end the simulation (a termination event:
+    ``Simulator.AdvanceTo`` returns, its reason ``kReachedTerminationCondition``).
+    Constructing it adds the sliders (at zero) and the buttons to ``meshcat``, replacing any of
+    the same names (a second run in one Meshcat).
     """
 
     def __init__(self, meshcat, period: float = 0.05, limits: dict | None = None):
@@ -79,10 +86,11 @@ class MeshcatVelocityCommand(LeafSystem):
                               increment_keycode=inc)
             self.names.append(label)
             self.limits.append((lo, hi))
-        meshcat.DeleteButton(STOP_BUTTON, strict=False)
-        meshcat.AddButton(STOP_BUTTON, STOP_KEY)
+        for button, key in ((STOP_BUTTON, STOP_KEY), (END_BUTTON, END_KEY)):
+            meshcat.DeleteButton(button, strict=False)
+            meshcat.AddButton(button, key)
         self._command = self.DeclareDiscreteState(np.zeros(3))
-        self._clicks = self.DeclareDiscreteState(np.zeros(1))  # Stop clicks seen
+        self._clicks = self.DeclareDiscreteState(np.zeros(2))  # Stop, End clicks seen
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("reference_velocity", self._command)
@@ -97,17 +105,25 @@ class MeshcatVelocityCommand(LeafSystem):
         for name in self.names:
             self.meshcat.SetSliderValue(name, 0.0)
 
+    def clicks(self) -> np.ndarray:
+        """The buttons' click counts: Stop, End the run."""
+        return np.array([self.meshcat.GetButtonClicks(STOP_BUTTON),
+                         self.meshcat.GetButtonClicks(END_BUTTON)], float)
+
     def _initialize(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._clicks).SetAtIndex(
-            0, self.meshcat.GetButtonClicks(STOP_BUTTON))
+        discrete_state.get_mutable_vector(self._clicks).SetFromVector(self.clicks())
         discrete_state.get_mutable_vector(self._command).SetFromVector(self.read())
 
     def _update(self, context, discrete_state):
-        clicks = self.meshcat.GetButtonClicks(STOP_BUTTON)
-        if clicks != context.get_discrete_state(self._clicks).GetAtIndex(0):
+        clicks = self.clicks()
+        seen = context.get_discrete_state(self._clicks).get_value()
+        if clicks[0] != seen[0]:
             self.stop()
-            discrete_state.get_mutable_vector(self._clicks).SetAtIndex(0, clicks)
+        discrete_state.get_mutable_vector(self._clicks).SetFromVector(clicks)
         discrete_state.get_mutable_vector(self._command).SetFromVector(self.read())
+        if clicks[1] != seen[1]:
+            return EventStatus.ReachedTermination(self, "ended from Meshcat")
+        return EventStatus.Succeeded()
 
 
 class DriveTask(VelocityTask):
@@ -185,5 +201,5 @@ def drive_scenario(robot: str = "reduced", overrides=()):
 
 def key_help() -> str:
     """The keys, one line."""
-    return ("keys (with the Meshcat page focused): W/S vx, A/D vy, Q/E yaw rate, space stop; "
-            "or drag the sliders")
+    return ("keys (with the Meshcat page focused): W/S vx, A/D vy, Q/E yaw rate, space stop, "
+            "Esc end the run; or drag the sliders")
