@@ -48,7 +48,7 @@ something else. The code is the other input: ``run.json`` keeps a hash of the vb
 on the driver and on the worker, and ``vbdrake sweep`` warns about ok runs (new, or kept from
 an earlier start) whose sources differ from the driver's.
 
-Examples (``tutorials/02_campaigns.md`` walks through them)::
+Examples (``tutorials/02_campaigns.ipynb`` walks through them)::
 
     # The largest lateral push walk-push survives: a 24-point grid of the push force (N, 0.1 s).
     vbdrake sweep walk-push --grid 'pushes[0].force[1]=0:230:10' --out campaigns/push
