@@ -14,14 +14,16 @@ from vbdrake.scenario.build import Component, command_schedule
 
 def registry() -> dict:
     """Schema type -> its component class."""
+    from vbdrake.drive import DriveTask
     from vbdrake.perception.task import FootholdConstraint, StereoPerception
     from vbdrake.planning.task import PlannerTask
     from vbdrake.scenario import schema as s
     from vbdrake.servo.task import MarkerPerception, ServoTask
 
     return {s.Reduced: ReducedRobot, s.Humanoid: HumanoidRobot, s.Velocity: VelocityTask,
-            s.Planner: PlannerTask, s.Servo: ServoTask, s.MarkerFeatures: MarkerPerception,
-            s.StereoTsdf: StereoPerception, s.Footholds: FootholdConstraint}
+            s.Planner: PlannerTask, s.Servo: ServoTask, s.Drive: DriveTask,
+            s.MarkerFeatures: MarkerPerception, s.StereoTsdf: StereoPerception,
+            s.Footholds: FootholdConstraint}
 
 
 class ReducedRobot(Component):
@@ -219,8 +221,9 @@ class HumanoidRobot(Component):
 
 
 class VelocityTask(Component):
-    """Track the reference velocity (eq. 3.14): the commands as a piecewise-constant source on
-    the generator's ``reference_velocity``, the velocity piece in the generator."""
+    """Track the reference velocity (eq. 3.14): the velocity piece in the generator, and on its
+    ``reference_velocity`` input the system :meth:`reference_source` makes (here the commands,
+    piecewise constant; :class:`vbdrake.drive.DriveTask`: Meshcat sliders)."""
 
     drives_reference = True
 
@@ -229,11 +232,15 @@ class VelocityTask(Component):
 
         return [VelocityPiece()]
 
-    def add(self, asm):
+    def reference_source(self, asm):
+        """The system whose one output port is the reference velocity (vx, vy, yaw rate)."""
         from vbdrake.scenario.build import zoh_source
 
         sched = command_schedule(self.config)
-        asm.reference = asm.builder.AddNamedSystem(
-            "reference_velocity", zoh_source([t for t, _ in sched], [v for _, v in sched]))
+        return zoh_source([t for t, _ in sched], [v for _, v in sched])
+
+    def add(self, asm):
+        asm.reference = asm.builder.AddNamedSystem("reference_velocity",
+                                                   self.reference_source(asm))
         asm.builder.Connect(asm.reference.get_output_port(),
                             asm.generator.get_reference_velocity_input_port())
