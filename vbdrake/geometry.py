@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 
 def rot2(theta: float) -> np.ndarray:
@@ -29,6 +28,8 @@ def rot_z(theta: float) -> np.ndarray:
 
 def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(normals (k, 2), offsets (k,)) with n . p <= d inside a convex polygon."""
+    from scipy.spatial import ConvexHull  # here: scipy.spatial takes 0.5 s to import
+
     hull = ConvexHull(np.asarray(poly, float))
     eq = hull.equations  # n . p + e <= 0 inside, n unit
     return eq[:, :2], -eq[:, 2]

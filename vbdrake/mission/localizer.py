@@ -40,7 +40,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vbdrake.geometry import rot2, rot_z
 from vbdrake.parameters import CameraParameters
-from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.config import PosterConfig
 from vbdrake.servo.model import (
     camera_pose,
     interaction_matrix,

@@ -29,7 +29,7 @@ from vbdrake.locomotion.footholds import FootholdParameters
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
 from vbdrake.perception.config import ReconstructionConfig, SceneObject, StairsConfig
-from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.config import PosterConfig
 from vbdrake.servo.config import ServoConfig
 
 

@@ -1,7 +1,10 @@
-"""Scenario configuration of the visual servoing experiments (thesis ch. 4); no Drake import."""
+"""Scenario configuration of the visual servoing experiments (thesis ch. 4): no Drake, no
+OpenCV."""
 
 import dataclasses as dc
 import math
+
+import numpy as np
 
 
 @dc.dataclass
@@ -58,3 +61,32 @@ class ServoConfig:
     decoupled_footstep_velocity_weight: float = 0.0
     decoupled_velocity_weight: float | None = None
     decoupled_interaction: str = "desired"  # L_e^ of eq. 4.5: desired | current | mean
+
+
+@dc.dataclass
+class PosterConfig:
+    """A square poster carrying one ArUco marker, standing vertical and facing ``yaw``."""
+
+    center: list[float] = dc.field(default_factory=lambda: [4.0, 0.5, 0.3])  # m, world
+    yaw: float = math.pi  # the poster's normal points along yaw (pi: facing -x)
+    size: float = 0.30  # m, poster side
+    marker_fraction: float = 0.75  # marker side / poster side (the rest: white border)
+    marker_id: int = 0
+    thickness: float = 0.01  # m: a board, the marker printed on both faces
+
+    @property
+    def marker_size(self) -> float:
+        return self.size * self.marker_fraction
+
+    def marker_corners_W(self) -> np.ndarray:
+        """The marker's corners in the world (4, 3) in the detector's order as seen from the
+        front: top-left, top-right, bottom-right, bottom-left. They lie on the front face,
+        ``thickness / 2`` in front of ``center`` (on the centre plane they project up to
+        0.4 px off at 2-4 m)."""
+        n = np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])  # outward normal
+        right = np.cross([0.0, 0.0, 1.0], n)  # the viewer's right, facing the poster (up x n)
+        up = np.array([0.0, 0.0, 1.0])
+        h = 0.5 * self.marker_size
+        c = np.asarray(self.center, float) + 0.5 * self.thickness * n
+        return np.array([c - h * right + h * up, c + h * right + h * up,
+                         c + h * right - h * up, c - h * right - h * up])

@@ -11,7 +11,6 @@ output, a :class:`FeatureMeasurement`.
 
 
 import dataclasses as dc
-import math
 import os
 import time
 from pathlib import Path
@@ -25,39 +24,11 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from vbdrake import resources
 from vbdrake.parameters import CameraParameters
+from vbdrake.servo.config import PosterConfig  # noqa: F401 (its home; imported from here too)
 from vbdrake.values import NamedValue, frozen_array
 
 TARGETS_DIR = resources.targets_dir()  # the committed poster textures (read only)
 DICTIONARY = cv2.aruco.DICT_4X4_50
-
-
-@dc.dataclass
-class PosterConfig:
-    """A square poster carrying one ArUco marker, standing vertical and facing ``yaw``."""
-
-    center: list[float] = dc.field(default_factory=lambda: [4.0, 0.5, 0.3])  # m, world
-    yaw: float = math.pi  # the poster's normal points along yaw (pi: facing -x)
-    size: float = 0.30  # m, poster side
-    marker_fraction: float = 0.75  # marker side / poster side (the rest: white border)
-    marker_id: int = 0
-    thickness: float = 0.01  # m: a board, the marker printed on both faces
-
-    @property
-    def marker_size(self) -> float:
-        return self.size * self.marker_fraction
-
-    def marker_corners_W(self) -> np.ndarray:
-        """The marker's corners in the world (4, 3) in the detector's order as seen from the
-        front: top-left, top-right, bottom-right, bottom-left. They lie on the front face,
-        ``thickness / 2`` in front of ``center`` (on the centre plane they project up to
-        0.4 px off at 2-4 m)."""
-        n = np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])  # outward normal
-        right = np.cross([0.0, 0.0, 1.0], n)  # the viewer's right, facing the poster (up x n)
-        up = np.array([0.0, 0.0, 1.0])
-        h = 0.5 * self.marker_size
-        c = np.asarray(self.center, float) + 0.5 * self.thickness * n
-        return np.array([c - h * right + h * up, c + h * right + h * up,
-                         c + h * right - h * up, c - h * right - h * up])
 
 
 def make_marker_texture(poster: PosterConfig, pixels: int = 512) -> np.ndarray:
