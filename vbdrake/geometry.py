@@ -26,13 +26,37 @@ def rot_z(theta: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(normals (k, 2), offsets (k,)) with n . p <= d inside a convex polygon."""
-    from scipy.spatial import ConvexHull  # here: scipy.spatial takes 0.5 s to import
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull's vertices (m, 2), counter-clockwise from the lowest-x (then lowest-y)
+    point, collinear points dropped (Andrew's monotone chain; no SciPy: a sole's polygon has a
+    handful of vertices and this is taken at every MPC tick)."""
+    p = np.asarray(points, float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+        raise ValueError(f"convex_hull: needs (k >= 3, 2) points, got shape {p.shape}")
+    pts = sorted(set(map(tuple, p)))
 
-    hull = ConvexHull(np.asarray(poly, float))
-    eq = hull.equations  # n . p + e <= 0 inside, n unit
-    return eq[:, :2], -eq[:, 2]
+    def chain(seq):
+        out = []
+        for q in seq:
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (q[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (q[0] - out[-2][0])) <= 0.0:
+                out.pop()
+            out.append(q)
+        return out[:-1]
+
+    hull = chain(pts) + chain(reversed(pts))
+    if len(hull) < 3:
+        raise ValueError("convex_hull: the points are collinear (no polygon)")
+    return np.array(hull)
+
+
+def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (k, 2), offsets (k,)) with n . p <= d inside the convex hull of ``poly``, one
+    row per edge of :func:`convex_hull`, n the unit outward normal."""
+    h = convex_hull(poly)
+    e = np.roll(h, -1, axis=0) - h
+    n = np.column_stack([e[:, 1], -e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
+    return n, np.einsum("ij,ij->i", n, h)
 
 
 def place(poly_local: np.ndarray, pose) -> np.ndarray:
