@@ -45,7 +45,7 @@ def record(scenario):
     sim = Simulator(built.diagram)
     sim.Initialize()
     sim.AdvanceTo(scenario.duration)
-    return built.systems["recorder"].frames, built.systems["stereo"].stereo_ms
+    return built.systems["recorder"].frames(sim.get_context()), built.systems["stereo"].stereo_ms
 
 
 def stereo_times(frames, scenario) -> list[float]:

@@ -155,7 +155,7 @@ def test_estimator_flags_a_frame_without_depth():
     sim.AdvanceTo(0.05)
     status = est.GetOutputPort("status").Eval(ctx)
     assert status[0] == 0 and status[1] == 1 and status[2] == 0  # fused, rejected, last ok
-    assert "no valid depth" in est.history[-1]["reason"]
+    assert "no valid depth" in est.history(ctx)[-1]["reason"]
     assert np.allclose(est.GetOutputPort("X_WC").Eval(ctx).GetAsMatrix4(), X0)
     assert np.all(est.pipeline.volume.weight == 0)
     raycast = est.GetOutputPort("raycast_depth").Eval(ctx)

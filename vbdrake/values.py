@@ -26,7 +26,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, PortDataType
 from pydrake.systems.primitives import LogVectorOutput
@@ -148,3 +148,36 @@ def log_output(port, builder, period: float, name: str | None = None):
     if name is not None:
         logger.set_name(f"log_{name}")
     return logger
+
+
+def own_context(system, context):
+    """``system``'s own context, from the root context of its diagram or from its own."""
+    try:
+        return system.GetMyContextFromRoot(context)
+    except RuntimeError:  # not a root context: the system's own (Drake checks its use)
+        return context
+
+
+def declare_context_log(system, name: str, make):
+    """A recording kept in each Context, written by ``system``'s publish events: Drake's own
+    logger pattern (VectorLogSink's log is a cache entry that nothing invalidates). A
+    recording does not change the state: no update event, which would reorder the
+    simulator's step (an unrestricted update invalidates every cache of the diagram, the
+    plant's contact solution among them). ``make()`` gives a fresh recording (a mutable
+    object with ``clear()``, e.g. a list); :func:`context_log` reads and writes it; an
+    initialization event clears it."""
+    from pydrake.systems.framework import ValueProducer
+
+    entry = system.DeclareCacheEntry(
+        name, ValueProducer(allocate=lambda: Value[object](make()),
+                            calc=lambda context, value: None), {system.nothing_ticket()})
+
+    system.DeclareInitializationPublishEvent(
+        lambda context: entry.get_mutable_cache_entry_value(context).GetMutableValueOrThrow().clear())
+    return entry
+
+
+def context_log(system, entry, context):
+    """The recording of :func:`declare_context_log` in ``context`` (the system's own or its
+    diagram's root), to read or append to."""
+    return entry.get_mutable_cache_entry_value(own_context(system, context)).GetMutableValueOrThrow()

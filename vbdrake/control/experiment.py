@@ -195,6 +195,7 @@ def cop_margins(table, foot, threshold: float = 30.0) -> np.ndarray:
 
 def humanoid_metrics(scenario, table, context, built) -> dict:
     wbc = built.systems["wbc"]
+    counts = wbc.counters(context)
     other = built.loggers["other"].FindLog(context).data()[0]
     fell = bool(np.any(table["pelvis_z"] < 0.5) or np.any(other > 0))
     com = np.column_stack([table["com_x"], table["com_y"]])
@@ -217,7 +218,7 @@ def humanoid_metrics(scenario, table, context, built) -> dict:
         cmd = np.array(scenario.command_schedule()[0][1])
         extra["velocity_after_push"] = after
         extra["push_recovered"] = bool(
-            not fell and wbc.failures == 0 and np.all(np.isfinite(after))
+            not fell and counts["failures"] == 0 and np.all(np.isfinite(after))
             and abs(after[0] - cmd[0]) <= 0.1 * max(abs(cmd[0]), 0.05) and abs(after[1] - cmd[1]) <= 0.05)
     return extra | {
         "cop_margin_min_m": float(np.nanmin(margins)) if np.any(np.isfinite(margins)) else math.nan,
@@ -229,6 +230,6 @@ def humanoid_metrics(scenario, table, context, built) -> dict:
         "steps": len(steps) - 2,
         "wbc_tick_ms": {"median": float(np.median(tick)), "p95": float(np.percentile(tick, 95))},
         "wbc_solve_ms_median": float(np.median(wbc.solve_ms)) if wbc.solve_ms else math.nan,
-        "wbc_failures": wbc.failures,
-        "early_contacts": wbc.early_contacts,
+        "wbc_failures": counts["failures"],
+        "early_contacts": counts["early_contacts"],
     }

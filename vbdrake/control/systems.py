@@ -12,6 +12,7 @@ from vbdrake.control import humanoid_model as hm
 from vbdrake.control.wbc import FootContact, WbcGains, WbcReferences, WholeBodyQp
 from vbdrake.locomotion.systems import SupportPhase, SwingFootReference
 from vbdrake.parameters import FootGeometry
+from vbdrake.values import own_context
 
 
 def sole_contact_points(foot: FootGeometry) -> np.ndarray:
@@ -50,6 +51,11 @@ class WholeBodyController(LeafSystem):
     ``foot_tilts`` (optional, 4: roll and pitch of the left then the right sole, the
     generator's output of the same name): the orientation the swing sole turns to, to land
     flat on tilted ground; unconnected, the swing sole is held level.
+
+    Its state (discrete, in the Context): the held actuation, the early-contact flags and the
+    counters :meth:`counters` reads (QP failures, early contacts). ``qp`` is the solver's
+    workspace; ``solve_ms`` and ``tick_ms`` are wall-clock instrumentation (the solve and the
+    whole tick, ms, per tick), which no output depends on.
     """
 
     def __init__(self, plant, foot: FootGeometry | None = None, control_period: float = 0.001,
@@ -83,6 +89,7 @@ class WholeBodyController(LeafSystem):
         # SupportPhase.support_code).
         self._u_index = self.DeclareDiscreteState(np.zeros(nu))
         self._flags_index = self.DeclareDiscreteState(np.zeros(3))
+        self._counters_index = self.DeclareDiscreteState(np.zeros(len(self.COUNTERS)))
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # Solve once at initialization so the held actuation is right from t = 0.
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
@@ -92,8 +99,16 @@ class WholeBodyController(LeafSystem):
         self._nq = plant.num_positions()
         self.solve_ms: list[float] = []
         self.tick_ms: list[float] = []
-        self.failures = 0
-        self.early_contacts = 0
+
+    COUNTERS = ("failures", "early_contacts")
+
+    def counters(self, context) -> dict:
+        """{failures: ticks whose QP failed (the safe fallback was applied), early_contacts:
+        swing feet that touched down before their time} since the start, from ``context``
+        (this system's or the root's)."""
+        context = own_context(self, context)
+        c = context.get_discrete_state(self._counters_index).get_value()
+        return {k: int(c[i]) for i, k in enumerate(self.COUNTERS)}
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)
@@ -102,6 +117,8 @@ class WholeBodyController(LeafSystem):
         phase: SupportPhase = self._phase_port.Eval(context)
         held = context.get_discrete_state(self._flags_index).get_value()
         s = held.copy()
+        counted = context.get_discrete_state(self._counters_index).get_value()
+        counts = counted.copy()
         flags, flag_phase = s[0:2], s[2]
         code = phase.support_code
         if code != flag_phase:
@@ -119,7 +136,7 @@ class WholeBodyController(LeafSystem):
                 fn = self._force_port.Eval(context)
                 if fn[idx] > self.early_contact_force:
                     flags[idx] = 1.0
-                    self.early_contacts += 1
+                    counts[1] += 1
             if flags[idx] == 1.0:
                 stance = hm.SIDES
             else:
@@ -135,11 +152,13 @@ class WholeBodyController(LeafSystem):
         self.solve_ms.append(res.solve_ms)
         self.tick_ms.append(res.total_ms)
         if not res.success:
-            self.failures += 1
+            counts[0] += 1
         s[2] = code
         discrete_state.get_mutable_vector(self._u_index).SetFromVector(res.u)
         if not np.array_equal(s, held):  # the update starts from the held values
             discrete_state.get_mutable_vector(self._flags_index).SetFromVector(s)
+        if not np.array_equal(counts, counted):
+            discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counts)
 
 
 class CenterOfMassEstimator(LeafSystem):

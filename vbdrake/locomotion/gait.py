@@ -8,7 +8,6 @@ at any time between two samples (jerk held piecewise constant).
 
 from __future__ import annotations
 
-import copy
 import dataclasses as dc
 import math
 from collections.abc import Sequence
@@ -101,7 +100,7 @@ class History(Sequence):
     def __deepcopy__(self, memo):
         out = History.__new__(History)
         out._chunks, out._frozen = self._chunks, self._frozen  # immutable: shared
-        out._tail = copy.deepcopy(self._tail, memo)
+        out._tail = list(self._tail)  # the items are never changed in place: shared too
         return out
 
     def __reduce__(self):  # pickling (a campaign's worker sends metrics, not states; still)

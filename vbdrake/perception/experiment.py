@@ -101,8 +101,8 @@ def region_of_interest(points: np.ndarray, frames: list[dict], intr: st.Intrinsi
     return seen
 
 
-def evaluate(scenario, built) -> dict:
-    """Metrics and the arrays the output files need."""
+def evaluate(scenario, built, context) -> dict:
+    """Metrics and the arrays the output files need, from the run's root ``context``."""
     from scipy.spatial import cKDTree
 
     from vbdrake.perception.mesh import volume_mesh
@@ -112,8 +112,8 @@ def evaluate(scenario, built) -> dict:
     est = built.systems["tsdf_estimator"]
     rec = built.systems["recorder"]
     stereo = built.systems["stereo"]
-    hist = est.history
-    frames = rec.frames
+    hist = est.history(context)
+    frames = rec.frames(context)
     vol = est.pipeline.volume
     boxes = scenes.scene_boxes(scenario.scene)
     V, T = volume_mesh(vol, cfg.min_fused_weight)
@@ -166,7 +166,7 @@ def evaluate(scenario, built) -> dict:
     if scenario.scene.terrain == "stairs":
         metrics["step_heights"] = step_heights(hm, scenario.scene.stairs)
     return {"metrics": metrics, "mesh": (V, T), "heightmap": hm, "pairs": pairs,
-            "roi_vertices": roi_V}
+            "roi_vertices": roi_V, "history": hist, "frames": frames}
 
 
 def step_heights(hm, s) -> list[dict]:
@@ -193,7 +193,7 @@ def step_heights(hm, s) -> list[dict]:
 # ----------------------------------------------------------------------------------------
 # Files
 # ----------------------------------------------------------------------------------------
-def write_outputs(out: Path, scenario, built, ev: dict, meshcat=None) -> None:
+def write_outputs(out: Path, scenario, built, ev: dict, meshcat=None, context=None) -> None:
     from vbdrake.perception.mesh import write_ply
 
     V, T = ev["mesh"]
@@ -203,14 +203,14 @@ def write_outputs(out: Path, scenario, built, ev: dict, meshcat=None) -> None:
     with open(out / "camera_trajectory.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t", "accepted", "x_est", "y_est", "z_est", "x_true", "y_true", "z_true"])
-        hist = built.systems["tsdf_estimator"].history
-        true_by_t = {round(f["t"], 6): f["X_WC"] for f in built.systems["recorder"].frames}
+        hist = ev["history"]
+        true_by_t = {round(f["t"], 6): f["X_WC"] for f in ev["frames"]}
         for h in hist:
             Xt = true_by_t.get(round(h["t"], 6))
             pt = Xt[:3, 3] if Xt is not None else [math.nan] * 3
             w.writerow([f"{h['t']:.4f}", int(h["accepted"]), *[f"{v:.6f}" for v in h["X_WC"][:3, 3]],
                         *[f"{v:.6f}" for v in pt]])
-    plot_reconstruction(out / "reconstruction.png", scenario, built, ev)
+    plot_reconstruction(out / "reconstruction.png", scenario, built, ev, context)
     plot_heightmap(out / "heightmap.png", ev["heightmap"], scenario)
     plot_tracking(out / "tracking.png", ev)
     if meshcat is not None:
@@ -232,9 +232,10 @@ def _shade(normals: np.ndarray, light=(-0.6, 0.25, 0.75)) -> np.ndarray:
     return s
 
 
-def plot_reconstruction(path, scenario, built, ev) -> None:
-    """Fig. 6.2: the left image and the disparity of the last frame, the surface predicted
-    from the last pose (raycast, shaded by its normals) and the mesh seen from above."""
+def plot_reconstruction(path, scenario, built, ev, context=None) -> None:
+    """Fig. 6.2: the left image and the disparity of the last frame (in ``context``, the
+    run's root context; None: no image), the surface predicted from the last pose (raycast,
+    shaded by its normals) and the mesh seen from above."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -242,11 +243,9 @@ def plot_reconstruction(path, scenario, built, ev) -> None:
 
     rec = built.systems["recorder"]
     est = built.systems["tsdf_estimator"]
-    stereo_frame = None
-    ctx_frames = rec.frames
     fig, ax = plt.subplots(2, 2, figsize=(11, 8.2))
     last = est.pipeline.prediction
-    sf = built.systems["stereo"].last_frame
+    sf = None if context is None else built.systems["stereo"].frame(context)
     if sf is not None and sf.left is not None:
         ax[0, 0].imshow(sf.left, cmap="gray", vmin=0, vmax=255)
         im = ax[0, 1].imshow(sf.disparity, cmap="viridis")

@@ -21,7 +21,8 @@ from vbdrake.parameters import CameraParameters
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.perception.heightmap import HeightGrid
-from vbdrake.values import pose_from_vector
+from vbdrake.locomotion.gait import History
+from vbdrake.values import context_log, declare_context_log, own_context, pose_from_vector
 
 
 def image_array(image) -> np.ndarray:
@@ -59,7 +60,10 @@ class StereoDepth(LeafSystem):
     accurate and fastest here, REFERENCE.md section 4) and converted to depth Z = fx B / d;
     pixels at depth discontinuities are dropped (:func:`vbdrake.perception.stereo.remove_depth_edges`).
     ``depth`` is an ImageDepth32F (m, NaN unknown, beyond ``max_depth`` dropped); ``frame``
-    the :class:`StereoFrame` (with the capture time). ``stereo_ms`` lists the matching times.
+    the :class:`StereoFrame` (with the capture time). Its state (abstract, in the Context):
+    the last frame (:meth:`frame`) and the camera noise's random generator, seeded with ``seed``
+    at initialization. ``stereo_ms`` lists the matching times (wall-clock instrumentation,
+    which no output depends on).
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
@@ -71,13 +75,12 @@ class StereoDepth(LeafSystem):
         self._baseline = CameraParameters().baseline if baseline is None else float(baseline)
         block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
         self._matcher = st.make_matcher(cfg.matcher, block, cfg.min_disparity, cfg.num_disparities)
-        self._rng = np.random.default_rng(seed)
         self._seed = seed
         self.stereo_ms: list[float] = []
-        self.last_frame: StereoFrame | None = None
         self._left = self.DeclareAbstractInputPort("left_image", Value(ImageRgba8U()))
         self._right = self.DeclareAbstractInputPort("right_image", Value(ImageRgba8U()))
         self._frame = self.DeclareAbstractState(Value[object](StereoFrame()))
+        self._rng = self.DeclareAbstractState(Value[object](np.random.default_rng(seed)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._init)
         from pydrake.systems.sensors import ImageDepth32F
@@ -87,16 +90,26 @@ class StereoDepth(LeafSystem):
         self.DeclareStateOutputPort("frame", self._frame)
 
     def _init(self, context, state):
-        self._rng = np.random.default_rng(self._seed)
         self.stereo_ms.clear()
         state.get_mutable_abstract_state(self._frame).set_value(StereoFrame())
+        state.get_mutable_abstract_state(self._rng).set_value(np.random.default_rng(self._seed))
 
-    def match(self, left_rgba: np.ndarray, right_rgba: np.ndarray) -> StereoFrame:
+    def frame(self, context) -> StereoFrame:
+        """The last frame (a :class:`StereoFrame`; no depth before the first), from
+        ``context`` (this system's or the root's)."""
+        context = own_context(self, context)
+        return context.get_abstract_state(self._frame).get_value()
+
+    def match(self, left_rgba: np.ndarray, right_rgba: np.ndarray,
+              rng: np.random.Generator | None = None) -> StereoFrame:
+        """The frame of one pair (its time NaN); ``rng`` draws the camera noise (when
+        ``camera_noise``; None: a generator seeded with ``seed``)."""
         cfg = self._cfg
         gl, gr = st.to_grey(left_rgba), st.to_grey(right_rgba)
         if cfg.camera_noise:
-            gl = st.degrade(gl, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
-            gr = st.degrade(gr, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
+            rng = np.random.default_rng(self._seed) if rng is None else rng
+            gl = st.degrade(gl, cfg.noise_sigma, cfg.motion_blur_px, rng)
+            gr = st.degrade(gr, cfg.noise_sigma, cfg.motion_blur_px, rng)
         t0 = time.perf_counter()
         disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx,
                                          self._baseline)
@@ -106,9 +119,10 @@ class StereoDepth(LeafSystem):
     def _update(self, context, state):
         left = image_array(self._left.Eval(context))
         right = image_array(self._right.Eval(context))
-        frame = self.match(left, right)
+        # the generator of the state being written (a copy of the context's): drawn in place
+        rng = state.get_mutable_abstract_state(self._rng).get_value()
+        frame = self.match(left, right, rng)
         frame.t = context.get_time()
-        self.last_frame = frame
         state.get_mutable_abstract_state(self._frame).set_value(frame)
 
     def _calc_depth(self, context, out):
@@ -148,10 +162,13 @@ class TsdfEstimator(LeafSystem):
     it reports since the last fused frame, applied to the last estimate, instead of from a
     constant-velocity guess; the estimate still comes from ICP against the model.
 
-    The TSDF volume (tens of MB) lives in this system, not in the context (a context copy
-    per update would cost more than the fusion): the discrete state holds the pose (its named
-    vector, :func:`vbdrake.values.pose_as_vector`) and the counters, and an initialization
-    event starts a new volume.
+    State in the Context: the pose and the counters (discrete), the odometry pose of the last
+    fused frame (discrete, NaN before one), and the per-frame log (:meth:`history`: time,
+    pose, accepted, reason, stage times; abstract, an append-only
+    :class:`~vbdrake.locomotion.gait.History` whose copy does not grow with the run). The one
+    exception is the TSDF volume with its raycast (``pipeline``, tens of MB), which lives in
+    this system: a context copy per update would cost more than the fusion. An initialization
+    event starts a new volume, so one context at a time simulates this system.
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, bounds, X_WC0: np.ndarray,
@@ -161,15 +178,15 @@ class TsdfEstimator(LeafSystem):
         self._intr = intr
         self._bounds = bounds
         self._X_WC0 = np.array(X_WC0, float)
-        self.history: list[dict] = []
         self.pipeline = None
         self._new_pipeline()
         self._frame_port = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
         self._odometry_port = self.DeclareAbstractInputPort("X_WC_odometry",
                                                             Value(RigidTransform()))
-        self._odometry_last = None
         self._pose = self.DeclareDiscreteState(np.concatenate([self._X_WC0[:3, :4].ravel(),
                                                                [0, 0, 0, math.nan]]))
+        self._odometry = self.DeclareDiscreteState(np.full(12, math.nan))
+        self._log = self.DeclareAbstractState(Value[object](History()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._init)
         ticket = {self.discrete_state_ticket(self._pose)}
@@ -197,31 +214,38 @@ class TsdfEstimator(LeafSystem):
             icp_iterations=cfg.icp_iterations, icp_distance=cfg.icp_distance,
             icp_angle=math.radians(cfg.icp_angle_deg), min_valid_fraction=cfg.min_valid_fraction,
             track_level=cfg.track_level)
-        self.history = []
-        self._last_t = math.nan
-        self._odometry_last = None
 
     def _init(self, context, state):
         self._new_pipeline()
         state.get_mutable_discrete_state(self._pose).set_value(
             np.concatenate([self._X_WC0[:3, :4].ravel(), [0, 0, 0, math.nan]]))
+        state.get_mutable_discrete_state(self._odometry).set_value(np.full(12, math.nan))
+        state.get_mutable_abstract_state(self._log).set_value(History())
+
+    def history(self, context) -> list[dict]:
+        """One dict per frame processed (t, X_WC, accepted, reason, times_ms, valid_fraction),
+        from ``context`` (this system's or the root's)."""
+        context = own_context(self, context)
+        return list(context.get_abstract_state(self._log).get_value())
 
     def _update(self, context, state):
         frame = self._frame_port.Eval(context)
-        if frame.depth is None or frame.t == self._last_t:
+        # the capture time of the last frame processed (NaN before one)
+        if frame.depth is None or frame.t == context.get_discrete_state(self._pose).value()[15]:
             return
-        self._last_t = frame.t
         guess, odo = None, None
+        last_odo = context.get_discrete_state(self._odometry).value()
         if self._odometry_port.HasValue(context):
             odo = self._odometry_port.Eval(context).GetAsMatrix4()
-            if self._odometry_last is not None:
-                guess = self.pipeline.X_WC @ (np.linalg.inv(self._odometry_last) @ odo)
+            if np.all(np.isfinite(last_odo)):
+                last = np.vstack([last_odo.reshape(3, 4), [0.0, 0.0, 0.0, 1.0]])
+                guess = self.pipeline.X_WC @ (np.linalg.inv(last) @ odo)
         res = self.pipeline.process(frame.depth, guess)
         if res.accepted and odo is not None:
-            self._odometry_last = odo
-        self.history.append({"t": frame.t, "X_WC": res.X_WC, "accepted": res.accepted,
-                             "reason": res.reason, "times_ms": res.times_ms,
-                             "valid_fraction": res.valid_fraction})
+            state.get_mutable_discrete_state(self._odometry).set_value(odo[:3, :4].ravel())
+        state.get_mutable_abstract_state(self._log).get_value().append(
+            {"t": frame.t, "X_WC": res.X_WC, "accepted": res.accepted, "reason": res.reason,
+             "times_ms": res.times_ms, "valid_fraction": res.valid_fraction})
         p = self.pipeline
         state.get_mutable_discrete_state(self._pose).set_value(np.concatenate(
             [res.X_WC[:3, :4].ravel(), [p.frames, p.rejected, float(res.accepted), frame.t]]))
@@ -258,7 +282,9 @@ def heightmap_of(volume, cfg: ReconstructionConfig) -> HeightGrid:
 class FrameRecorder(LeafSystem):
     """Evaluation only: at each stereo frame, the true left camera pose, the rendered depth
     (ground truth, at half resolution), the stereo bad-pixel rate against it, and the grey
-    stereo depth when ``keep_images`` (for the benchmark's replay). Publishes only."""
+    stereo depth when ``keep_images`` (for the benchmark's replay). Publishes only; its
+    recording (:meth:`frames`) is kept in each Context
+    (:func:`vbdrake.values.declare_context_log`)."""
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
                  offset: float, keep_images: bool = False, baseline: float | None = None):
@@ -269,16 +295,21 @@ class FrameRecorder(LeafSystem):
         self._cfg = cfg
         self._intr = intr
         self._keep = keep_images
-        self.frames: list[dict] = []
         self._X = self.DeclareAbstractInputPort("X_WC_true", Value(RigidTransform()))
         self._depth = self.DeclareAbstractInputPort("depth_true", Value(ImageDepth32F()))
         self._stereo = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
+        self._log = declare_context_log(self, "frames", list)
         self.DeclarePeriodicPublishEvent(period, offset, self._record)
-        self.DeclareInitializationPublishEvent(lambda context: self.frames.clear())
+
+    def frames(self, context) -> list[dict]:
+        """The recorded frames (t, X_WC, depth_true_half, bad_pixel_rate, stereo_density and,
+        with ``keep_images``, the images), from ``context`` (this system's or the root's)."""
+        return list(context_log(self, self._log, context))
 
     def _record(self, context):
         frame = self._stereo.Eval(context)
-        if frame.depth is None or (self.frames and self.frames[-1]["t"] == frame.t):
+        log = context_log(self, self._log, context)
+        if frame.depth is None or (len(log) and log[-1]["t"] == frame.t):
             return
         X = self._X.Eval(context).GetAsMatrix4()
         z = image_array(self._depth.Eval(context)).astype(np.float32)
@@ -292,4 +323,4 @@ class FrameRecorder(LeafSystem):
             rec["left"] = frame.left
             rec["right"] = frame.right
             rec["depth_true"] = z
-        self.frames.append(rec)
+        log.append(rec)

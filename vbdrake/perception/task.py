@@ -105,7 +105,7 @@ class StereoPerception(Component):
             return {}  # the humanoid's terrain metrics include perception's
         from vbdrake.perception.experiment import evaluate
 
-        self._evaluation = evaluate(self.scenario, asm)
+        self._evaluation = evaluate(self.scenario, asm, context)
         return self._evaluation["metrics"]
 
     def outputs(self, asm, out, table, context):
@@ -113,8 +113,8 @@ class StereoPerception(Component):
             return
         from vbdrake.perception.experiment import evaluate, write_outputs
 
-        ev = getattr(self, "_evaluation", None) or evaluate(self.scenario, asm)
-        write_outputs(Path(out), self.scenario, asm, ev, asm.meshcat)
+        ev = getattr(self, "_evaluation", None) or evaluate(self.scenario, asm, context)
+        write_outputs(Path(out), self.scenario, asm, ev, asm.meshcat, context)
 
 
 class FootholdConstraint(Component):

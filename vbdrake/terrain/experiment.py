@@ -113,7 +113,7 @@ def rough_metrics(scenario, table, context, built) -> dict:
     m["zmp_margin_min_m"] = m["cop_margin_min_m"]
     landed = landed_footsteps(scenario, table, built, context)
     err = [abs(s["z_planned"] - s["z_true"]) for s in landed]
-    stubs = built.systems["stubs"].events
+    stubs = built.systems["stubs"].events(context)
     m.update({
         "landings": len(landed),
         "landing_height_error_max_m": float(max(err)) if err else math.nan,
@@ -136,18 +136,19 @@ def perception_metrics(scenario, built, context) -> dict:
     log = built.systems["camera_true_log"].FindLog(context)
     t_true, X_true = log.sample_times(), log.data()
     errs = []
-    for h in est.history:
+    history = est.history(context)
+    for h in history:
         k = int(np.argmin(np.abs(t_true - h["t"])))
         if abs(t_true[k] - h["t"]) < 0.5 * scenario.reconstruction.camera_period and h["accepted"]:
             errs.append(np.linalg.norm(h["X_WC"][:3, 3]
                                        - pose_from_vector(X_true[:, k]).translation()))
 
     def med(key):
-        v = [h["times_ms"][key] for h in est.history if key in h["times_ms"]]
+        v = [h["times_ms"][key] for h in history if key in h["times_ms"]]
         return float(np.median(v)) if v else math.nan
 
-    return {"frames_fused": int(sum(h["accepted"] for h in est.history)),
-            "frames_rejected": int(sum(not h["accepted"] for h in est.history)),
+    return {"frames_fused": int(sum(h["accepted"] for h in history)),
+            "frames_rejected": int(sum(not h["accepted"] for h in history)),
             "ate_rmse_m": float(np.sqrt(np.mean(np.square(errs)))) if errs else math.nan,
             "stereo_ms": float(np.median(stereo.stereo_ms)) if stereo.stereo_ms else math.nan,
             "preprocess_ms": med("preprocess"), "icp_ms": med("icp"),
@@ -167,7 +168,8 @@ def time_budget(scenario, built, context) -> dict:
     est = built.systems.get("tsdf_estimator")
     if est is not None:
         parts["stereo_matching"] = 1e-3 * float(np.sum(built.systems["stereo"].stereo_ms))
-        parts["tsdf_pipeline"] = 1e-3 * float(sum(sum(h["times_ms"].values()) for h in est.history))
+        parts["tsdf_pipeline"] = 1e-3 * float(sum(sum(h["times_ms"].values())
+                                                  for h in est.history(context)))
     parts["rest"] = wall - sum(parts.values())
     return {"wall_per_sim_s": wall / sim if sim > 0 else math.nan,
             "wall_s_per_sim_s_by_part": {k: v / sim for k, v in parts.items()}}

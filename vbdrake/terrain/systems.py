@@ -21,6 +21,7 @@ from vbdrake.locomotion.footholds import (
 from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.parameters import WalkingParameters
 from vbdrake.perception.heightmap import HeightGrid
+from vbdrake.values import context_log, declare_context_log
 
 
 class FootholdPiece(Piece):
@@ -106,11 +107,25 @@ class CameraPoses(LeafSystem):
         out.set_value(self._frame.CalcPoseInWorld(self._ctx))
 
 
+class StubLog:
+    """:class:`ToeStubMonitor`'s recording: whether each foot (left, right) touches, the stubs
+    so far (t, side, what)."""
+
+    def __init__(self):
+        self.clear()
+
+    def clear(self):
+        self.touching = [False, False]
+        self.events: list[dict] = []
+
+
 class ToeStubMonitor(LeafSystem):
     """Counts toe stubs: a swing foot hitting the terrain. A stub starts when the foot's
     shell (its volume above the sole) touches anything, or when a sole corner touches with a
     contact normal more than ``max_normal_angle`` from the vertical (the edge or riser of a
-    step); overlapping contacts of one foot count once. Publishes every ``period``."""
+    step); overlapping contacts of one foot count once. Checks every ``period`` (a publish
+    event); its recording (:class:`StubLog`: which feet touch, the stubs so far,
+    :meth:`events`) is kept in each Context (:func:`vbdrake.values.declare_context_log`)."""
 
     def __init__(self, plant, scene_graph, period: float = 0.002,
                  max_normal_angle: float = math.radians(45.0)):
@@ -121,30 +136,23 @@ class ToeStubMonitor(LeafSystem):
         self._cos = math.cos(max_normal_angle)
         self._results = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
-        self._shells = None
-        self.events: list[dict] = []
-        self._touching = {s: False for s in hm.SIDES}
+        inspector = scene_graph.model_inspector()
+        self._shells = {}  # the feet's shell geometries -> side
+        for body, side in self._feet.items():
+            for g in inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(body)):
+                if inspector.GetName(g).endswith(hm.FOOT_SHELL):
+                    self._shells[g] = side
+        self._log = declare_context_log(self, "toe stubs", StubLog)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._check)
-        self.DeclareInitializationPublishEvent(self._reset)
 
-    def _reset(self, context):
-        self.events.clear()
-        self._touching = {s: False for s in hm.SIDES}
-
-    def _shell_ids(self):
-        if self._shells is None:
-            inspector = self._scene_graph.model_inspector()
-            self._shells = {}
-            for body, side in self._feet.items():
-                frame = self.plant.GetBodyFrameIdOrThrow(body)
-                for g in inspector.GetGeometries(frame):
-                    if inspector.GetName(g).endswith(hm.FOOT_SHELL):
-                        self._shells[g] = side
-        return self._shells
+    def events(self, context) -> list[dict]:
+        """The stubs so far (t, side, what), from ``context`` (this system's or the root's)."""
+        return list(context_log(self, self._log, context).events)
 
     def _check(self, context):
         results = self._results.Eval(context)
-        shells = self._shell_ids()
+        shells = self._shells
+        log = context_log(self, self._log, context)
         now = {s: None for s in hm.SIDES}
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
@@ -161,7 +169,7 @@ class ToeStubMonitor(LeafSystem):
                 elif n[2] < self._cos and now[side] is None:
                     now[side] = "sole corner on an edge"
         t = context.get_time()
-        for side in hm.SIDES:
-            if now[side] is not None and not self._touching[side]:
-                self.events.append({"t": t, "side": side, "what": now[side]})
-            self._touching[side] = now[side] is not None
+        for k, side in enumerate(hm.SIDES):
+            if now[side] is not None and not log.touching[k]:
+                log.events.append({"t": t, "side": side, "what": now[side]})
+            log.touching[k] = now[side] is not None
