@@ -115,31 +115,74 @@ class WalkingParameters:
         return poly
 
     def validate(self) -> None:
-        """Raise ValueError naming the first unphysical value."""
-        checks = {
-            "com_height": self.com_height,
-            "gravity": self.gravity,
-            "mass": self.mass,
-            "sampling_period": self.sampling_period,
-            "single_support": self.single_support,
-            "double_support": self.double_support,
-            "foot.length": self.foot.length,
-            "foot.width": self.foot.width,
-        }
-        for name, value in checks.items():
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"walking.{name} must be a positive number, got {value!r}")
-        if not (math.isfinite(self.footstep_velocity_weight) and self.footstep_velocity_weight >= 0):
-            raise ValueError(f"walking.footstep_velocity_weight must be a number >= 0, got "
-                             f"{self.footstep_velocity_weight!r}")
-        if self.horizon < 2:
-            raise ValueError(f"walking.horizon must be at least 2, got {self.horizon!r}")
+        """Raise ValueError (one line: the key ``walking.*`` and its allowed range) naming the
+        first unphysical value, or one past the budgets of a run (a horizon of at most
+        ``MAX_HORIZON`` samples)."""
+        from vbdrake import validation as v
+
+        v.number("walking.com_height", self.com_height, 0.1, 3.0, unit="m")
+        v.number("walking.gravity", self.gravity, 0.1, 100.0, unit="m/s^2")
+        v.number("walking.mass", self.mass, 0.1, 1e4, unit="kg")
+        v.number("walking.sampling_period", self.sampling_period, 0.005, 1.0, unit="s")
+        v.integer("walking.horizon", self.horizon, 2, MAX_HORIZON, unit="samples")
+        v.positive("walking.single_support", self.single_support, 10.0, unit="s")
+        v.positive("walking.double_support", self.double_support, 10.0, unit="s")
+        v.nonnegative("walking.initial_double_support", self.initial_double_support, 60.0,
+                      unit="s")
         for name in ("single_support", "double_support", "initial_double_support"):
-            self.samples(getattr(self, name))
-        if 2 * self.zmp_margin_x >= self.foot.length or 2 * self.zmp_margin_y >= self.foot.width:
-            raise ValueError("walking ZMP margins leave no room inside the foot")
-        if self.solver not in ("daqp", "clarabel", "osqp"):
-            raise ValueError(f"walking.solver must be daqp, clarabel or osqp, got {self.solver!r}")
+            duration = getattr(self, name)
+            n = round(duration / self.sampling_period)
+            if abs(n * self.sampling_period - duration) > 1e-9 or (duration > 0 and n < 1):
+                raise ValueError(f"walking.{name} {duration:g} s must be a whole number of "
+                                 f"walking.sampling_period {self.sampling_period:g} s")
+        v.nonnegative("walking.stop_velocity_threshold", self.stop_velocity_threshold, 1.0,
+                      unit="m/s")
+        v.number("walking.foot.length", self.foot.length, 0.01, 1.0, unit="m")
+        v.number("walking.foot.width", self.foot.width, 0.01, 1.0, unit="m")
+        v.positive("walking.foot.lateral_separation", self.foot.lateral_separation, 2.0,
+                   unit="m")
+        if not self.foot.lateral_separation > self.foot.width:
+            raise ValueError(f"walking.foot.lateral_separation {self.foot.lateral_separation:g} "
+                             f"m must exceed walking.foot.width {self.foot.width:g} m (two "
+                             f"separate soles)")
+        for axis, size in (("x", "length"), ("y", "width")):
+            margin, extent = getattr(self, f"zmp_margin_{axis}"), getattr(self.foot, size)
+            v.nonnegative(f"walking.zmp_margin_{axis}", margin, 1.0, unit="m")
+            if not 2 * margin < extent:
+                raise ValueError(f"walking.zmp_margin_{axis} {margin:g} m leaves no room inside "
+                                 f"the foot: it must be under half of walking.foot.{size} "
+                                 f"{extent:g} m")
+        for name in ("jerk_weight", "velocity_weight", "zmp_weight", "footstep_velocity_weight",
+                     "yaw_rate_weight", "yaw_jerk_weight", "foot_yaw_weight"):
+            v.nonnegative(f"walking.{name}", getattr(self, name), MAX_WEIGHT)
+        v.positive("walking.max_trunk_foot_yaw", self.max_trunk_foot_yaw, math.pi, unit="rad")
+        v.positive("walking.max_relative_foot_yaw", self.max_relative_foot_yaw, math.pi,
+                   unit="rad")
+        for name in ("reachability_x", "reachability_y"):
+            v.numbers(f"walking.{name}", getattr(self, name), None, -2.0, 2.0, unit="m",
+                      what="the polygon's vertices", min_len=3, max_len=32)
+        if len(self.reachability_x) != len(self.reachability_y):
+            raise ValueError(f"walking.reachability_x and reachability_y must have as many "
+                             f"vertices, got {len(self.reachability_x)} and "
+                             f"{len(self.reachability_y)}")
+        poly = np.column_stack([self.reachability_x, self.reachability_y])
+        edges = np.roll(poly, -1, axis=0) - poly
+        after = np.roll(edges, -1, axis=0)
+        turns = edges[:, 0] * after[:, 1] - edges[:, 1] * after[:, 0]
+        area = 0.5 * abs(float(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1)
+                                      - np.roll(poly[:, 0], -1) * poly[:, 1])))
+        if area < 1e-4 or not (np.all(turns >= -1e-12) or np.all(turns <= 1e-12)):
+            raise ValueError(f"walking.reachability_x, reachability_y must be the vertices of a "
+                             f"convex polygon, in order, of at least 1 cm^2, got x "
+                             f"{self.reachability_x}, y {self.reachability_y}")
+        v.nonnegative("walking.step_height", self.step_height, 1.0, unit="m")
+        v.number("walking.landing_freeze", self.landing_freeze, 0.0, self.single_support,
+                 unit="s (at most walking.single_support)")
+        v.choice("walking.solver", self.solver, ("daqp", "clarabel", "osqp"))
+
+
+MAX_HORIZON = 200  # MPC samples (the QPs are dense: their cost grows as N^3)
+MAX_WEIGHT = 1e6  # the objective's weights (beyond, the QPs are ill-conditioned)
 
 
 @dc.dataclass
