@@ -43,10 +43,22 @@ class FootholdParameters:
     horizontal_early: float = 0.1
 
     def validate(self) -> None:
-        for f in dc.fields(self):
-            v = getattr(self, f.name)
-            if not (math.isfinite(v) and (v > 0 or (f.name == "edge_margin" and v == 0))):
-                raise ValueError(f"footholds.{f.name} must be a positive number, got {v!r}")
+        """Raise ValueError (one line: the key ``footholds.*`` and its allowed range) for a
+        value that cannot run or is past the budgets (the sole's samples, the offsets
+        searched)."""
+        from vbdrake import validation as v
+
+        v.nonnegative("footholds.edge_margin", self.edge_margin, 0.2, unit="m")
+        v.number("footholds.sample_spacing", self.sample_spacing, 0.001, 0.1, unit="m")
+        v.positive("footholds.flat_tolerance", self.flat_tolerance, 1.0, unit="m")
+        v.positive("footholds.max_tilt", self.max_tilt, 0.5 * math.pi, hi_open=True, unit="rad")
+        v.positive("footholds.search", self.search, 2.0, unit="m")
+        v.number("footholds.search_step", self.search_step, 0.001, self.search,
+                 unit="m (at most footholds.search)")
+        v.positive("footholds.swing_clearance", self.swing_clearance, 1.0, unit="m")
+        v.positive("footholds.swing_corridor_margin", self.swing_corridor_margin, 1.0, unit="m")
+        v.positive("footholds.horizontal_delay", self.horizontal_delay, 10.0, unit="s")
+        v.positive("footholds.horizontal_early", self.horizontal_early, 10.0, unit="s")
 
 
 @dc.dataclass

@@ -95,28 +95,65 @@ class ReconstructionConfig:
     record_frames: bool = False  # keep the stereo pairs (for the benchmark)
 
     def validate(self) -> None:
-        if self.matcher not in MATCHERS:
-            raise ValueError(f"matcher must be one of {MATCHERS}, got {self.matcher!r}")
-        for name in ("travel", "fov_y_deg", "baseline", "camera_height", "camera_period",
-                     "voxel_size", "truncation", "max_weight", "max_depth", "roi_distance",
-                     "heightmap_cell", "completeness_tolerance"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if self.width < 16 or self.height < 16:
-            raise ValueError(f"width/height too small: {self.width}x{self.height}")
-        if self.num_disparities <= 0 or self.num_disparities % 16:
-            raise ValueError(f"num_disparities must be a positive multiple of 16, "
-                             f"got {self.num_disparities}")
+        """Raise ValueError (one line: the key and its allowed range) for a value that cannot
+        run or is past a run's budgets (image sizes, voxels: the TSDF's box is judged with the
+        scenario, :func:`vbdrake.scenario.load.validate`)."""
+        from vbdrake import validation as v
+
+        v.choice("matcher", self.matcher, MATCHERS)
+        v.positive("travel", self.travel, 100.0, unit="m")
+        v.integer("width", self.width, MIN_IMAGE, MAX_IMAGE, unit="px")
+        v.integer("height", self.height, MIN_IMAGE, MAX_IMAGE, unit="px")
+        v.number("fov_y_deg", self.fov_y_deg, 10.0, 120.0, unit="deg")
+        v.positive("baseline", self.baseline, 1.0, unit="m")
+        v.number("camera_pitch_deg", self.camera_pitch_deg, 0.0, 90.0, unit="deg")
+        v.positive("camera_height", self.camera_height, 3.0, unit="m")
+        v.number("camera_forward", self.camera_forward, -1.0, 1.0, unit="m")
+        v.number("camera_period", self.camera_period, 0.01, 10.0, unit="s")
+        v.boolean("camera_noise", self.camera_noise)
+        v.nonnegative("noise_sigma", self.noise_sigma, 100.0, unit="grey levels")
+        v.nonnegative("motion_blur_px", self.motion_blur_px, 100.0, unit="px")
         for name in ("block_size", "noisy_block_size"):
-            v = getattr(self, name)
-            if v < 3 or v % 2 == 0:
-                raise ValueError(f"{name} must be odd and >= 3, got {v}")
+            b = getattr(self, name)
+            v.integer(name, b, 5, 51, unit="px")
+            if b % 2 == 0:
+                raise ValueError(f"{name} must be odd (an integer in [5, 51] px), got {b}")
+        v.integer("min_disparity", self.min_disparity, 0, 256, unit="px")
+        v.integer("num_disparities", self.num_disparities, 16, 512, unit="px")
+        if self.num_disparities % 16:
+            raise ValueError(f"num_disparities must be a multiple of 16 in [16, 512] px, "
+                             f"got {self.num_disparities}")
+        if self.min_disparity + self.num_disparities >= self.width:
+            raise ValueError(f"min_disparity + num_disparities ({self.min_disparity} + "
+                             f"{self.num_disparities}) must be under the image width "
+                             f"{self.width} px")
+        v.positive("max_depth", self.max_depth, 20.0, unit="m")
+        v.positive("depth_edge_jump", self.depth_edge_jump, 10.0, unit="m")
+        v.number("voxel_size", self.voxel_size, 0.001, 0.5, unit="m")
+        v.positive("truncation", self.truncation, 1.0, unit="m")
         if self.truncation < 2 * self.voxel_size:
-            raise ValueError(f"truncation {self.truncation} must be at least two "
-                             f"voxels ({2 * self.voxel_size})")
-        if self.track_level not in (0, 1, 2):
-            raise ValueError(f"track_level must be 0, 1 or 2, got {self.track_level}")
-        if len(self.icp_iterations) != 3 or min(self.icp_iterations) < 0:
-            raise ValueError(f"icp_iterations must be 3 counts (coarse to fine), "
-                             f"got {self.icp_iterations}")
+            raise ValueError(f"truncation {self.truncation:g} m must be at least two voxels "
+                             f"(2 voxel_size = {2 * self.voxel_size:g} m)")
+        v.positive("max_weight", self.max_weight, 1e6)
+        v.positive("bilateral_sigma_depth", self.bilateral_sigma_depth, 1.0, unit="m")
+        v.positive("bilateral_sigma_px", self.bilateral_sigma_px, 100.0, unit="px")
+        v.integer("bilateral_diameter", self.bilateral_diameter, 1, 31, unit="px")
+        v.numbers("icp_iterations", self.icp_iterations, 3, 0, 100,
+                  what="iterations, coarse to fine")
+        if not all(isinstance(k, int) and not isinstance(k, bool) for k in self.icp_iterations):
+            raise ValueError(f"icp_iterations must be 3 integers in [0, 100], "
+                             f"got {self.icp_iterations!r}")
+        v.integer("track_level", self.track_level, 0, 2)
+        v.positive("icp_distance", self.icp_distance, 10.0, unit="m")
+        v.positive("icp_angle_deg", self.icp_angle_deg, 180.0, unit="deg")
+        v.nonnegative("min_valid_fraction", self.min_valid_fraction, 1.0)
+        v.nonnegative("volume_margin", self.volume_margin, 5.0, unit="m")
+        v.positive("roi_distance", self.roi_distance, 20.0, unit="m")
+        v.positive("completeness_tolerance", self.completeness_tolerance, 1.0, unit="m")
+        v.number("min_fused_weight", self.min_fused_weight, 0.0, self.max_weight,
+                 unit="(at most max_weight)")
+        v.number("heightmap_cell", self.heightmap_cell, 0.001, 1.0, unit="m")
+        v.boolean("record_frames", self.record_frames)
+
+
+MIN_IMAGE, MAX_IMAGE = 32, 2048  # px, each side of the stereo images

@@ -21,6 +21,12 @@ class Obstacle:
     radius: float = 0.3
 
 
+# Budgets of one plan: the field's grid (its nodes are solved one by one: 200 x 200 takes a
+# few s) and the global planner's roadmap.
+MAX_GRID_RESOLUTION = 500
+MAX_ROADMAP_NODES = 250_000
+
+
 @dc.dataclass
 class PlannerConfig:
     """Landmark, goal and bearing limit of the visibility-constrained planner, and how the
@@ -96,28 +102,41 @@ class PlannerConfig:
     max_subdivision_depth: int = 6
 
     def validate(self) -> None:
+        """Raise ValueError (one line: the key ``planner.*`` and its allowed range) for a value
+        that cannot run or is past a run's budgets (the grid's nodes, the roadmap's)."""
+        from vbdrake import validation as v
+
+        big = v.MAX_COORDINATE
         for name in ("landmark", "goal"):
-            v = getattr(self, name)
-            if len(v) != 2 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"planner.{name} must be 2 finite numbers, got {v!r}")
+            v.numbers(f"planner.{name}", getattr(self, name), 2, -big, big, unit="m",
+                      what="x, y")
         if math.hypot(self.goal[0] - self.landmark[0], self.goal[1] - self.landmark[1]) <= 0:
             raise ValueError(f"planner.goal {self.goal} coincides with the landmark")
-        if not (0.0 < self.phi_max < 0.5 * math.pi):
-            raise ValueError(f"planner.phi_max must be in (0, pi/2) rad, got {self.phi_max!r}")
-        positive = ("max_acceleration", "max_heading_rate", "turn_gain", "max_turn_rate", "nominal_speed", "lateral_speed", "slow_radius", "goal_tolerance",
-                    "subgoal_tolerance", "field_weight", "heading_weight", "max_gradient",
-                    "grid_extent", "holonomic_band", "roadmap_spacing")
-        for name in positive:
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"planner.{name} must be a positive number, got {v!r}")
-        nonneg = ("landmark_clearance", "braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
-                  "noise_yaw_std_deg", "obstacle_margin", "shadow_margin")
-        for name in nonneg:
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"planner.{name} must be a number >= 0, got {v!r}")
-        if not (0 <= self.align_full < self.align_stop <= math.pi):
+        v.number("planner.phi_max", self.phi_max, 0.0, 0.5 * math.pi, lo_open=True,
+                 hi_open=True, unit="rad")
+        speeds = {"nominal_speed": 2.0, "lateral_speed": 2.0, "max_acceleration": 10.0,
+                  "max_heading_rate": 10.0, "turn_gain": 100.0, "max_turn_rate": 10.0}
+        for name, hi in speeds.items():
+            v.positive(f"planner.{name}", getattr(self, name), hi)
+        lengths = ("slow_radius", "goal_tolerance", "subgoal_tolerance", "holonomic_band")
+        for name in lengths:
+            v.positive(f"planner.{name}", getattr(self, name), 100.0, unit="m")
+        for name in ("field_weight", "heading_weight"):
+            v.positive(f"planner.{name}", getattr(self, name), 1e6)
+        v.positive("planner.max_gradient", self.max_gradient, 1e3, unit="rad/m")
+        v.positive("planner.grid_extent", self.grid_extent, 100.0, unit="m")
+        v.positive("planner.roadmap_spacing", self.roadmap_spacing, 10.0, unit="m")
+        nonneg = {"landmark_clearance": 100.0, "capture_radius": 100.0, "min_speed": 2.0,
+                  "braking_deceleration": 10.0, "footstep_velocity_weight": 1e6,
+                  "mode_dwell": 1e4, "rotation_depth": 100.0, "planning_margin": math.pi,
+                  "mode_hysteresis": 100.0, "heading_lead": 100.0, "yaw_rate_weight": 1e6,
+                  "visibility_margin": math.pi, "noise_position_std": 10.0,
+                  "noise_yaw_std_deg": 180.0, "obstacle_margin": 100.0, "shadow_margin": 100.0}
+        for name, hi in nonneg.items():
+            v.nonnegative(f"planner.{name}", getattr(self, name), hi)
+        for name in ("align_full", "align_stop"):
+            v.number(f"planner.{name}", getattr(self, name), 0.0, math.pi, unit="rad")
+        if not self.align_full < self.align_stop:
             raise ValueError(f"planner.align_full {self.align_full} and align_stop "
                              f"{self.align_stop} must satisfy 0 <= align_full < align_stop <= pi")
         if self.min_speed > self.nominal_speed:
@@ -129,15 +148,20 @@ class PlannerConfig:
         if self.visibility_margin >= self.phi_max:
             raise ValueError(f"planner.visibility_margin {self.visibility_margin} must be below "
                              f"phi_max {self.phi_max}")
-        if self.grid_resolution < 10:
-            raise ValueError(f"planner.grid_resolution must be >= 10, got {self.grid_resolution}")
-        if self.grid_center and (len(self.grid_center) != 2
-                                 or not all(math.isfinite(x) for x in self.grid_center)):
-            raise ValueError(f"planner.grid_center must be empty or 2 finite numbers, got "
-                             f"{self.grid_center!r}")
-        if self.max_subdivision_depth < 0:
-            raise ValueError(f"planner.max_subdivision_depth must be >= 0, got "
-                             f"{self.max_subdivision_depth}")
+        v.boolean("planner.holonomic", self.holonomic)
+        v.integer("planner.grid_resolution", self.grid_resolution, 10, MAX_GRID_RESOLUTION,
+                  unit="nodes per side")
+        if self.grid_center:
+            v.numbers("planner.grid_center", self.grid_center, 2, -big, big, unit="m",
+                      what="x, y; or empty: midway between landmark and goal")
+        nodes = (2 * self.grid_extent / self.roadmap_spacing + 1) ** 2
+        if nodes > MAX_ROADMAP_NODES:
+            raise ValueError(f"planner.roadmap_spacing {self.roadmap_spacing:g} m on the grid of "
+                             f"half-side planner.grid_extent {self.grid_extent:g} m makes "
+                             f"{nodes:.3g} roadmap nodes, more than {MAX_ROADMAP_NODES:.0e}: "
+                             f"widen the spacing (at least "
+                             f"{2 * self.grid_extent / (math.sqrt(MAX_ROADMAP_NODES) - 1):.3g} m)")
+        v.integer("planner.max_subdivision_depth", self.max_subdivision_depth, 0, 12)
 
     @property
     def phi_plan(self) -> float:

@@ -25,6 +25,7 @@ import dataclasses as dc
 import math
 import typing
 
+from vbdrake import validation as check
 from vbdrake.locomotion.footholds import FootholdParameters
 from vbdrake.parameters import WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
@@ -98,8 +99,7 @@ class MarkerFeatures:
     camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)
 
     def validate(self) -> None:
-        if not (math.isfinite(self.camera_period) and self.camera_period > 0):
-            raise ValueError(f"camera_period must be a positive number, got {self.camera_period!r}")
+        check.number("camera_period", self.camera_period, 0.01, 10.0, unit="s")
 
 
 @dc.dataclass
@@ -112,6 +112,12 @@ class StereoTsdf(ReconstructionConfig):
     # The map's extent ahead of the initial CoM (m) and to each side.
     map_length: float = 4.0
     map_half_width: float = 1.0
+
+    def validate(self) -> None:
+        super().validate()
+        check.boolean("evaluate", self.evaluate)
+        check.positive("map_length", self.map_length, 100.0, unit="m")
+        check.positive("map_half_width", self.map_half_width, 20.0, unit="m")
 
 
 Perception = typing.Union[MarkerFeatures, StereoTsdf]
@@ -138,20 +144,24 @@ class Velocity:
     commands: list[VelocityCommand] = dc.field(default_factory=list)
 
     def validate(self) -> None:
-        for label, v in [("reference_velocity", self.reference_velocity)] + [
+        for label, vel in [("reference_velocity", self.reference_velocity)] + [
                 (f"commands[{i}].v", c.v) for i, c in enumerate(self.commands)]:
-            if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{label} must be 3 finite numbers (vx, vy, yaw rate), got {v!r}")
-        if not self.stop_time > 0:
-            raise ValueError(f"stop_time must be positive (.inf: never), got {self.stop_time!r}")
+            check.numbers(label, vel, 3, -MAX_VELOCITY, MAX_VELOCITY,
+                          what="vx, vy in m/s, yaw rate in rad/s")
+        check.number("stop_time", self.stop_time, 0.0, check.MAX_DURATION, lo_open=True,
+                     unit="s", inf_ok=True)
+        check.length("commands", self.commands, MAX_COMMANDS)
         times = {}
         for i, c in enumerate(self.commands):
-            if not (math.isfinite(c.t) and c.t >= 0):
-                raise ValueError(f"commands[{i}].t must be a time >= 0, got {c.t!r}")
+            check.number(f"commands[{i}].t", c.t, 0.0, check.MAX_DURATION, unit="s")
             if c.t in times:
                 raise ValueError(f"commands[{times[c.t]}] and commands[{i}] both start at "
                                  f"t = {c.t!r}")
             times[c.t] = i
+
+
+MAX_VELOCITY = 10.0  # m/s, rad/s: a reference velocity's components
+MAX_COMMANDS = 10_000
 
 
 @dc.dataclass
@@ -185,13 +195,14 @@ class Footholds(FootholdParameters):
     def validate(self) -> None:
         FootholdParameters(**{f.name: getattr(self, f.name)
                               for f in dc.fields(FootholdParameters)}).validate()
-        k = self.known_start
-        if len(k) != 4 or not (k[0] < k[1] and k[2] < k[3]):
+        big = check.MAX_COORDINATE
+        k = check.numbers("known_start", self.known_start, 4, -big, big, unit="m",
+                          what="x0, x1, y0, y1")
+        if not (k[0] < k[1] and k[2] < k[3]):
             raise ValueError(f"known_start must be (x0, x1, y0, y1) with x0 < x1 and y0 < y1, "
                              f"got {k}")
-        if not (math.isfinite(self.map_height_bias) and abs(self.map_height_bias) < 0.1):
-            raise ValueError(f"map_height_bias must be a finite number under 0.1 m, "
-                             f"got {self.map_height_bias!r}")
+        check.number("map_height_bias", self.map_height_bias, -0.1, 0.1, lo_open=True,
+                     hi_open=True, unit="m")
 
 
 Constraint = typing.Union[Footholds]

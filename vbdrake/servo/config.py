@@ -58,3 +58,37 @@ class ServoConfig:
     decoupled_footstep_velocity_weight: float = 0.0
     decoupled_velocity_weight: float | None = None
     decoupled_interaction: str = "desired"  # L_e^ of eq. 4.5: desired | current | mean
+
+    def validate(self) -> None:
+        """Raise ValueError (one line: the key ``servo.*`` and its allowed range) for a value
+        that cannot run."""
+        from vbdrake import validation as v
+
+        v.choice("servo.scheme", self.scheme, SCHEMES)
+        big = v.MAX_COORDINATE
+        v.numbers("servo.goal", self.goal, 3, -big, big, what="x, y in m, yaw in rad")
+        v.number("servo.goal[2]", self.goal[2], -2 * math.pi, 2 * math.pi, unit="rad (the yaw)")
+        for name in ("visual_weight", "damping_weight", "standing_damping", "stop_gain",
+                     "decoupled_footstep_velocity_weight"):
+            v.nonnegative(f"servo.{name}", getattr(self, name), MAX_WEIGHT)
+        if self.decoupled_velocity_weight is not None:
+            v.nonnegative("servo.decoupled_velocity_weight", self.decoupled_velocity_weight,
+                          MAX_WEIGHT)
+        v.nonnegative("servo.standing_margin", self.standing_margin, 0.1, unit="m")
+        v.nonnegative("servo.zmp_tightening", self.zmp_tightening, 0.1, unit="m")
+        v.nonnegative("servo.ramp", self.ramp, 1e4, unit="s")
+        v.positive("servo.vx_max", self.vx_max, 2.0, unit="m/s")
+        v.number("servo.vy_max", self.vy_max, 0.0, 2.0, lo_open=True, unit="m/s", inf_ok=True)
+        v.positive("servo.vy_mean_max", self.vy_mean_max, 2.0, unit="m/s")
+        v.positive("servo.wz_max", self.wz_max, 10.0, unit="rad/s")
+        v.boolean("servo.image_constraints", self.image_constraints)
+        v.positive("servo.converged_error", self.converged_error, 10.0)
+        if self.restart_error is not None:
+            v.positive("servo.restart_error", self.restart_error, 10.0)
+        v.positive("servo.decoupled_gain", self.decoupled_gain, 100.0, unit="1/s")
+        v.choice("servo.decoupled_interaction", self.decoupled_interaction, INTERACTIONS)
+
+
+SCHEMES = ("coupled", "decoupled", "compare")
+INTERACTIONS = ("desired", "current", "mean")
+MAX_WEIGHT = 1e6  # the objective's weights (as walking's)
