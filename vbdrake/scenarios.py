@@ -28,7 +28,8 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
-from vbdrake.scenario.load import check_path, normalize_tags, resolve_key, set_path, validate
+from vbdrake.scenario.load import (ShapeError, check_path, check_shapes, describe, field_type,
+                                   normalize_tags, resolve_key, set_path, validate)
 from vbdrake.scenario.schema import Push, Scenario, VelocityCommand  # noqa: F401 (the schema)
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
@@ -142,16 +143,35 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
         check_path(data, key)
         set_path(data, key, value)
         try:  # type-check each override as it comes, so that an error names its key
+            check_shapes(data)
             yaml_load_typed(schema=Scenario, data=yaml_dump(normalize_tags(data)))
+        except ShapeError as exc:
+            raise ValueError(f"bad value for {key}={value!r}: {exc}") from None
         except Exception as exc:
-            raise ValueError(f"bad value for {key}={value!r}: {str(exc).splitlines()[0]}") from None
+            raise ValueError(f"bad value for {key}={value!r}: {_expected(data, key)}"
+                             f"{_first_line(exc)}") from None
     data.setdefault("name", path.stem)
     try:
+        check_shapes(data)
         scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(normalize_tags(data)))
     except Exception as exc:  # the YAML reader's message names the field and the value
-        raise ValueError(f"scenario {path.stem}: {str(exc).splitlines()[0]}") from None
+        raise ValueError(f"scenario {path.stem}: {_first_line(exc)}") from None
     validate(scenario)
     return scenario
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def _expected(data: dict, key: str) -> str:
+    """``KEY must be ...; `` (what the field holds) for a value the reader refused, or "" if
+    the field's type is not known."""
+    try:
+        return f"{key} must be {describe(field_type(data, key))}; "
+    except Exception:  # noqa: BLE001  (the message without it)
+        return ""
 
 
 # ----------------------------------------------------------------------------------------

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import types
 import typing
 
+from vbdrake import validation as check
 from vbdrake.scenario import schema as S
 
 # old key (a field, or a prefix ending in ".") -> (where it is now, the tag of the list item
@@ -130,6 +132,63 @@ def field_types(schema) -> dict:
         return typing.get_type_hints(schema)
     except Exception:  # noqa: BLE001  (an annotation that does not resolve: as written)
         return {f.name: f.type for f in dc.fields(schema)}
+
+
+def describe(tp) -> str:
+    """What a value of schema type ``tp`` is, for an error message."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        members = [a for a in args if a is not type(None)]
+        text = (f"a mapping, tagged one of {', '.join('!' + a.__name__ for a in members)}"
+                if len(members) > 1 and all(dc.is_dataclass(a) for a in members)
+                else " or ".join(describe(a) for a in members))
+        return text + (" or null" if type(None) in args else "")
+    if origin is list:
+        return f"a list ([...]), each {describe(args[0])}" if args else "a list ([...])"
+    if dc.is_dataclass(tp):
+        names = [f.name for f in dc.fields(tp)]
+        more = ", ..." if len(names) > 4 else ""
+        return f"a mapping of {tp.__name__}'s fields ({{{', '.join(names[:4])}{more}}})"
+    return {float: "a number", int: "an integer", bool: "true or false",
+            str: "a string"}.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+class ShapeError(ValueError):
+    """The raw data has a scalar where the schema has a block or a list (names the key)."""
+
+
+def check_shapes(data, schema=S.Scenario, label: str = "") -> None:
+    """Raise ShapeError (a ValueError) naming the key where the raw YAML data has no mapping where the schema
+    has a block (a dataclass, a tagged union member) or no list where it has a list. (The
+    YAML reader would otherwise build a block from a scalar: ``robot: 5`` as
+    ``Reduced(closed_loop=5)``.) Scalars are the reader's to check."""
+    origin, args = typing.get_origin(schema), typing.get_args(schema)
+    where = label or "the scenario"
+    if origin in (typing.Union, types.UnionType):
+        if data is None and type(None) in args:
+            return
+        members = [a for a in args if a is not type(None)]
+        if not any(dc.is_dataclass(a) for a in members):
+            return
+        if not isinstance(data, dict):
+            raise ShapeError(f"{where} must be {describe(schema)}, got {data!r}")
+        try:
+            member = union_member(typing.Union[tuple(members)], data)
+        except ValueError as exc:
+            raise ShapeError(f"{where}: {exc}") from None
+        check_shapes(data, member, label)
+    elif origin is list:
+        if not isinstance(data, list):
+            raise ShapeError(f"{where} must be {describe(schema)}, got {data!r}")
+        for i, item in enumerate(data):
+            check_shapes(item, args[0] if args else None, f"{label}[{i}]")
+    elif isinstance(schema, type) and dc.is_dataclass(schema):
+        if not isinstance(data, dict):
+            raise ShapeError(f"{where} must be {describe(schema)}, got {data!r}")
+        hints = field_types(schema)
+        for k, value in data.items():
+            if k in hints:
+                check_shapes(value, hints[k], f"{label}.{k}" if label else str(k))
 
 
 def check_path(data: dict, dotted: str) -> None:
@@ -264,31 +323,46 @@ def non_finite(scenario: S.Scenario):
         yield from visit(getattr(scenario, f.name), f.name, f.name in blocks)
 
 
-def _positive(label: str, v) -> None:
-    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-        raise ValueError(f"{label} must be a positive number, got {v!r}")
+MAX_SCENE_HEIGHT = 3.0  # m: the top of the stairs and of the objects (the TSDF's box)
+MAX_SCENE_ITEMS = 100  # objects, posters, obstacles
 
 
 def validate(sc: S.Scenario) -> None:
     """Raise ValueError (one line naming the key and the allowed range) for a scenario that
-    cannot run."""
-    for key, v in non_finite(sc):
-        raise ValueError(f"{key} must be a finite number, got {v!r}")
-    for name in ("duration", "control_period"):
-        _positive(name, getattr(sc, name))
+    cannot run, or one past a run's budgets: at most ``MAX_DURATION`` simulated,
+    ``MAX_LOG_SAMPLES`` logged, a TSDF of at most ``MAX_VOXELS`` (checked before anything is
+    allocated); the blocks' own bounds are their ``validate``'s."""
+    for key, val in non_finite(sc):
+        raise ValueError(f"{key} must be a finite number, got {val!r}")
+    check.number("duration", sc.duration, 0.0, check.MAX_DURATION, lo_open=True, unit="s")
+    check.number("control_period", sc.control_period, 1e-4, 1.0, unit="s")
+    if sc.duration < sc.control_period:
+        raise ValueError(f"duration {sc.duration:g} s must be at least one control_period "
+                         f"({sc.control_period:g} s)")
+    samples = sc.duration / sc.control_period
+    if samples > check.MAX_LOG_SAMPLES:
+        raise ValueError(f"duration {sc.duration:g} s at control_period {sc.control_period:g} s "
+                         f"logs {samples:.3g} samples, more than {check.MAX_LOG_SAMPLES:.0e}: "
+                         f"shorten the duration or lengthen the control_period")
+    check.integer("seed", sc.seed, 0, 2**32 - 1)
+    big = check.MAX_COORDINATE
+    check.numbers("initial_com", sc.initial_com, 2, -big, big, unit="m", what="x, y")
+    check.number("initial_yaw", sc.initial_yaw, -2 * math.pi, 2 * math.pi, unit="rad")
     sc.walking.validate()
+    if sc.control_period > sc.walking.sampling_period:
+        raise ValueError(f"control_period {sc.control_period:g} s must divide "
+                         f"walking.sampling_period {sc.walking.sampling_period:g} s")
     ratio = sc.walking.sampling_period / sc.control_period
     if abs(ratio - round(ratio)) > 1e-9:
         raise ValueError(f"control_period {sc.control_period} must divide "
                          f"walking.sampling_period {sc.walking.sampling_period}")
-    if len(sc.initial_com) != 2:
-        raise ValueError(f"initial_com must be (x, y), got {sc.initial_com!r}")
+    check.length("pushes", sc.pushes)
     for i, p in enumerate(sc.pushes):
-        if len(p.force) != 2 or p.duration <= 0:
-            raise ValueError(f"pushes[{i}] needs a finite force (fx, fy) and a positive "
-                             f"duration, got {p!r}")
-        if p.t < 0:
-            raise ValueError(f"pushes[{i}].t must not be negative, got {p.t!r}")
+        check.number(f"pushes[{i}].t", p.t, 0.0, check.MAX_DURATION, unit="s")
+        check.number(f"pushes[{i}].duration", p.duration, 0.0, check.MAX_DURATION,
+                     lo_open=True, unit="s")
+        check.numbers(f"pushes[{i}].force", p.force, 2, -MAX_FORCE, MAX_FORCE, unit="N",
+                      what="fx, fy")
     order = sorted(range(len(sc.pushes)), key=lambda i: sc.pushes[i].t)
     for i, j in zip(order[:-1], order[1:]):
         a, b = sc.pushes[i], sc.pushes[j]
@@ -297,36 +371,15 @@ def validate(sc: S.Scenario) -> None:
                              f"(t = {b.t:g}) overlap: one push at a time")
     # the robot
     robot = sc.robot
-    _positive("robot.fall_distance", robot.fall_distance)
+    check.number("robot.fall_distance", robot.fall_distance, 0.01, 10.0, unit="m")
     if isinstance(robot, S.Humanoid):
-        _positive("robot.plant_time_step", robot.plant_time_step)
-        _positive("robot.controller_period", robot.controller_period)
-        if not (-30.0 <= robot.neck_tilt_deg <= 45.0):
-            raise ValueError(f"robot.neck_tilt_deg must be within the neck's limits "
-                             f"[-30, 45] deg, got {robot.neck_tilt_deg}")
-    # the scene
-    scene = sc.scene
-    if scene.terrain not in S.TERRAINS:
-        raise ValueError(f"scene.terrain must be one of {', '.join(S.TERRAINS)}, "
-                         f"got {scene.terrain!r}")
-    if scene.terrain == "stairs" and (scene.stairs.count < 1 or scene.stairs.rise <= 0
-                                      or scene.stairs.run <= 0):
-        raise ValueError(f"scene.stairs needs count >= 1 and positive rise/run, got {scene.stairs}")
-    for i, o in enumerate(scene.objects):
-        if len(o.position) != 2 or len(o.size) != 3 or min(o.size) <= 0:
-            raise ValueError(f"scene.objects[{i}] needs position (x, y) and a positive size "
-                             f"(3), got {o}")
-    for i, p in enumerate(scene.posters):
-        if len(p.center) != 3:
-            raise ValueError(f"scene.posters[{i}].center must be (x, y, z), got {p.center!r}")
-        _positive(f"scene.posters[{i}].size", p.size)
-    for i, iv in enumerate(scene.occlusions):
-        if len(iv) != 2 or not iv[0] < iv[1]:
-            raise ValueError(f"scene.occlusions[{i}] must be [t0, t1] with t0 < t1, got {iv!r}")
-    for i, ob in enumerate(scene.obstacles):
-        if len(ob.center) != 2 or not ob.radius > 0:
-            raise ValueError(f"scene.obstacles[{i}] needs a center (x, y) and a positive "
-                             f"radius, got {ob!r}")
+        check.number("robot.plant_time_step", robot.plant_time_step, 1e-4, 0.01, unit="s")
+        check.number("robot.controller_period", robot.controller_period, 1e-4, 0.01, unit="s")
+        check.number("robot.neck_tilt_deg", robot.neck_tilt_deg, -30.0, 45.0,
+                     unit="deg (the neck's limits)")
+    else:
+        check.boolean("robot.closed_loop", robot.closed_loop)
+    _validate_scene(sc.scene)
     # perception, tasks, constraints: one of each kind at most
     for label, items in (("perception", sc.perception), ("tasks", sc.tasks),
                          ("constraints", sc.constraints)):
@@ -336,8 +389,108 @@ def validate(sc: S.Scenario) -> None:
             raise ValueError(f"{label} has two !{dup[0]}: one of each at most")
         for i, item in enumerate(items):
             try:
-                check = getattr(item, "validate", None)
-                if check is not None:
-                    check()
+                item_check = getattr(item, "validate", None)
+                if item_check is not None:
+                    item_check()
+                _validate_with_scenario(sc, item)
             except ValueError as exc:
                 raise ValueError(f"{label}[{i}] (!{type(item).__name__}): {exc}") from None
+
+
+MAX_FORCE = 1e4  # N, each component of a push
+
+
+def _validate_scene(scene: S.Scene) -> None:
+    from vbdrake.perception.scenes import TEXTURES
+
+    big = check.MAX_COORDINATE
+    check.choice("scene.terrain", scene.terrain, S.TERRAINS)
+    check.length("scene.objects", scene.objects, MAX_SCENE_ITEMS)
+    for i, o in enumerate(scene.objects):
+        key = f"scene.objects[{i}]"
+        check.numbers(f"{key}.position", o.position, 2, -big, big, unit="m", what="x, y")
+        check.number(f"{key}.z", o.z, -1.0, MAX_SCENE_HEIGHT, unit="m")
+        check.numbers(f"{key}.size", o.size, 3, 0.001, 10.0, unit="m",
+                      what="length, width, height")
+        if o.z + o.size[2] > MAX_SCENE_HEIGHT:
+            raise ValueError(f"{key}: its top (z + size[2] = {o.z + o.size[2]:g} m) must be at "
+                             f"most {MAX_SCENE_HEIGHT:g} m")
+        check.number(f"{key}.yaw_deg", o.yaw_deg, -360.0, 360.0, unit="deg")
+        check.choice(f"{key}.texture", o.texture, list(TEXTURES))
+    st = scene.stairs
+    check.integer("scene.stairs.count", st.count, 1, 100)
+    check.number("scene.stairs.rise", st.rise, 0.001, 1.0, unit="m")
+    check.number("scene.stairs.run", st.run, 0.01, 10.0, unit="m")
+    check.number("scene.stairs.start", st.start, -big, big, unit="m")
+    check.number("scene.stairs.width", st.width, 0.01, 10.0, unit="m")
+    check.nonnegative("scene.stairs.top_run", st.top_run, 100.0, unit="m")
+    if st.count * st.rise > MAX_SCENE_HEIGHT:
+        raise ValueError(f"scene.stairs: count x rise ({st.count} x {st.rise:g} m) must be at "
+                         f"most {MAX_SCENE_HEIGHT:g} m")
+    check.length("scene.posters", scene.posters, MAX_SCENE_ITEMS)
+    for i, p in enumerate(scene.posters):
+        key = f"scene.posters[{i}]"
+        check.numbers(f"{key}.center", p.center, 3, -big, big, unit="m", what="x, y, z")
+        check.number(f"{key}.yaw", p.yaw, -2 * math.pi, 2 * math.pi, unit="rad")
+        check.number(f"{key}.size", p.size, 0.01, 10.0, unit="m")
+        check.number(f"{key}.marker_fraction", p.marker_fraction, 0.1, 1.0)
+        check.integer(f"{key}.marker_id", p.marker_id, 0, 49, unit="(ArUco 4x4_50)")
+        check.number(f"{key}.thickness", p.thickness, 0.001, 1.0, unit="m")
+    check.length("scene.occlusions", scene.occlusions)
+    for i, iv in enumerate(scene.occlusions):
+        check.numbers(f"scene.occlusions[{i}]", iv, 2, 0.0, check.MAX_DURATION, unit="s",
+                      what="t0, t1")
+        if not iv[0] < iv[1]:
+            raise ValueError(f"scene.occlusions[{i}] must be [t0, t1] with t0 < t1, got {iv!r}")
+    check.length("scene.obstacles", scene.obstacles, MAX_SCENE_ITEMS)
+    for i, ob in enumerate(scene.obstacles):
+        check.numbers(f"scene.obstacles[{i}].center", ob.center, 2, -big, big, unit="m",
+                      what="x, y")
+        check.number(f"scene.obstacles[{i}].radius", ob.radius, 0.01, 100.0, unit="m")
+
+
+def _validate_with_scenario(sc: S.Scenario, item) -> None:
+    """What an item's own validate cannot judge: its fit with the rest of the scenario."""
+    if isinstance(item, S.StereoTsdf):
+        _tsdf_budget(sc, item)
+    elif isinstance(item, S.Footholds):
+        swing = item.horizontal_delay + item.horizontal_early
+        if not swing < sc.walking.single_support:
+            raise ValueError(f"horizontal_delay + horizontal_early ({swing:g} s) must be under "
+                             f"walking.single_support {sc.walking.single_support:g} s")
+    elif isinstance(item, S.Planner):
+        c, ext = item.center(), item.grid_extent
+        centre = ("planner.grid_center" if item.grid_center
+                  else "midway between planner.landmark and planner.goal")
+        for what, (x, y) in (("initial_com", sc.initial_com), ("planner.goal", item.goal)):
+            if abs(x - c[0]) > ext or abs(y - c[1]) > ext:
+                raise ValueError(f"{what} ({x:g}, {y:g}) is outside the planner's grid (centre "
+                                 f"({c[0]:g}, {c[1]:g}), {centre}; half-side "
+                                 f"planner.grid_extent {ext:g} m)")
+
+
+def _tsdf_budget(sc: S.Scenario, cfg: S.StereoTsdf) -> None:
+    """The TSDF's box at ``voxel_size`` must be at most MAX_VOXELS voxels, its height map at
+    ``heightmap_cell`` at most MAX_CELLS cells: refused before anything is allocated."""
+    if sc.is_humanoid:
+        from vbdrake.terrain.experiment import map_bounds
+
+        lo, hi = map_bounds(sc, cfg)
+        keys = "map_length, map_half_width, volume_margin"
+    else:
+        from vbdrake.perception.experiment import volume_bounds
+
+        lo, hi = volume_bounds(sc)
+        keys = "travel, max_depth, camera_height, camera_pitch_deg, fov_y_deg, volume_margin"
+    ext = [float(b - a) for a, b in zip(lo, hi)]
+    voxels = math.prod(math.ceil(e / cfg.voxel_size) + 1 for e in ext)
+    if voxels > check.MAX_VOXELS:
+        raise ValueError(f"the TSDF's box of {ext[0]:.3g} x {ext[1]:.3g} x {ext[2]:.3g} m at "
+                         f"voxel_size {cfg.voxel_size:g} m is {voxels:.3g} voxels, more than "
+                         f"{check.MAX_VOXELS:.0e}: raise voxel_size or shrink the box ({keys})")
+    cells = math.prod(math.ceil(e / cfg.heightmap_cell) + 1 for e in ext[:2])
+    if cells > check.MAX_CELLS:
+        raise ValueError(f"the height map of {ext[0]:.3g} x {ext[1]:.3g} m at heightmap_cell "
+                         f"{cfg.heightmap_cell:g} m is {cells:.3g} cells, more than "
+                         f"{check.MAX_CELLS:.0e}: raise heightmap_cell or shrink the box "
+                         f"({keys})")
