@@ -158,7 +158,7 @@ class PlannerConfig:
         if nodes > MAX_ROADMAP_NODES:
             raise ValueError(f"planner.roadmap_spacing {self.roadmap_spacing:g} m on the grid of "
                              f"half-side planner.grid_extent {self.grid_extent:g} m makes "
-                             f"{nodes:.3g} roadmap nodes, more than {MAX_ROADMAP_NODES:.0e}: "
+                             f"{nodes:.3g} roadmap nodes, more than {MAX_ROADMAP_NODES:.3g}: "
                              f"widen the spacing (at least "
                              f"{2 * self.grid_extent / (math.sqrt(MAX_ROADMAP_NODES) - 1):.3g} m)")
         v.integer("planner.max_subdivision_depth", self.max_subdivision_depth, 0, 12)

@@ -32,14 +32,22 @@ class PlannerTask(Component):
             from vbdrake.planning.synthesis import wrap_angle
 
             sc, cfg = self.scenario, self.config
-            plan = make_plan(sc)
+            try:
+                plan = make_plan(sc)
+            except ValueError as exc:  # a plan the inputs do not allow: say which they are
+                obstacles = ("; with scene.obstacles (center, radius): planner.obstacle_margin, "
+                             "shadow_margin, roadmap_spacing, max_subdivision_depth"
+                             if sc.scene.obstacles else "")
+                raise ValueError(f"{exc} (the plan's inputs: initial_com, planner.landmark, "
+                                 f"goal, phi_max, planning_margin, landmark_clearance, "
+                                 f"grid_extent, grid_center{obstacles})") from None
             start = plan.start
             los = math.atan2(plan.landmark[1] - start[1], plan.landmark[0] - start[0])
             b0 = float(wrap_angle(los - sc.initial_yaw))
             if abs(b0) > cfg.phi_max:
                 raise ValueError(f"initial_yaw {sc.initial_yaw} leaves the landmark out of view: "
-                                 f"bearing {b0:.3f} rad, |bearing| must be <= phi_max "
-                                 f"{cfg.phi_max}")
+                                 f"bearing {b0:.3f} rad from initial_com to planner.landmark, "
+                                 f"|bearing| must be <= phi_max {cfg.phi_max}")
             self._plan = plan
         return self._plan
 

@@ -342,7 +342,7 @@ def validate(sc: S.Scenario) -> None:
     samples = sc.duration / sc.control_period
     if samples > check.MAX_LOG_SAMPLES:
         raise ValueError(f"duration {sc.duration:g} s at control_period {sc.control_period:g} s "
-                         f"logs {samples:.3g} samples, more than {check.MAX_LOG_SAMPLES:.0e}: "
+                         f"logs {samples:.3g} samples, more than {check.MAX_LOG_SAMPLES:.3g}: "
                          f"shorten the duration or lengthen the control_period")
     check.integer("seed", sc.seed, 0, 2**32 - 1)
     big = check.MAX_COORDINATE
@@ -398,6 +398,7 @@ def validate(sc: S.Scenario) -> None:
 
 
 MAX_FORCE = 1e4  # N, each component of a push
+MAX_FOOTHOLD_POINTS = 1_000_000  # sole samples x offsets of one foothold search (its arrays)
 
 
 def _validate_scene(scene: S.Scene) -> None:
@@ -454,6 +455,17 @@ def _validate_with_scenario(sc: S.Scenario, item) -> None:
     if isinstance(item, S.StereoTsdf):
         _tsdf_budget(sc, item)
     elif isinstance(item, S.Footholds):
+        foot = sc.walking.foot
+        nx, ny = (max(2, math.ceil((size + 2 * item.edge_margin) / item.sample_spacing) + 1)
+                  for size in (foot.length, foot.width))
+        offsets = math.floor(2 * item.search / item.search_step) + 1
+        points = offsets * nx * ny
+        if points > MAX_FOOTHOLD_POINTS:
+            raise ValueError(f"a foothold search of {offsets} offsets (2 search / search_step) "
+                             f"x {nx * ny} sole samples (walking.foot grown by edge_margin, every "
+                             f"sample_spacing) is {points:.3g} points, more than "
+                             f"{MAX_FOOTHOLD_POINTS:.3g}: raise sample_spacing or search_step, "
+                             f"or shrink search")
         swing = item.horizontal_delay + item.horizontal_early
         if not swing < sc.walking.single_support:
             raise ValueError(f"horizontal_delay + horizontal_early ({swing:g} s) must be under "
@@ -487,10 +499,10 @@ def _tsdf_budget(sc: S.Scenario, cfg: S.StereoTsdf) -> None:
     if voxels > check.MAX_VOXELS:
         raise ValueError(f"the TSDF's box of {ext[0]:.3g} x {ext[1]:.3g} x {ext[2]:.3g} m at "
                          f"voxel_size {cfg.voxel_size:g} m is {voxels:.3g} voxels, more than "
-                         f"{check.MAX_VOXELS:.0e}: raise voxel_size or shrink the box ({keys})")
+                         f"{check.MAX_VOXELS:.3g}: raise voxel_size or shrink the box ({keys})")
     cells = math.prod(math.ceil(e / cfg.heightmap_cell) + 1 for e in ext[:2])
     if cells > check.MAX_CELLS:
         raise ValueError(f"the height map of {ext[0]:.3g} x {ext[1]:.3g} m at heightmap_cell "
                          f"{cfg.heightmap_cell:g} m is {cells:.3g} cells, more than "
-                         f"{check.MAX_CELLS:.0e}: raise heightmap_cell or shrink the box "
+                         f"{check.MAX_CELLS:.3g}: raise heightmap_cell or shrink the box "
                          f"({keys})")

@@ -62,9 +62,18 @@ def desired_features(scenario, cam: CameraParameters, with_depths: bool = False)
     rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
-        raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
+        raise ValueError(not_visible(cfg, poster))
     s, Z = features_from_corners(corners, cam, poster.marker_size)
     return (s, Z) if with_depths else s
+
+
+def not_visible(cfg, poster) -> str:
+    """The error of a target the camera does not detect from the goal pose (names what it
+    depends on)."""
+    return (f"servo.goal {cfg.goal}: the target is not visible from the goal pose (the first "
+            f"poster, scene.posters[0]: center {poster.center}, yaw {poster.yaw:g}, size "
+            f"{poster.size:g}, marker_fraction {poster.marker_fraction:g}; the camera at "
+            f"walking.com_height)")
 
 
 def decoupled_walking(params, cfg):
@@ -121,7 +130,7 @@ def humanoid_desired_features(scenario, cam: CameraParameters):
     rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
-        raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
+        raise ValueError(not_visible(cfg, poster))
     s, Z = features_from_corners(corners, cam, poster.marker_size)
     # As the FeatureStabilizer presents the measured ones: in the model camera's orientation.
     R_WA = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(plant_ctx).rotation().matrix()
