@@ -350,7 +350,8 @@ def plot_features(features_csv, path_png, cam=None, title: str = "Visual feature
         ud, vd = data[f"ud{i}"][0] * f + cx, data[f"vd{i}"][0] * f + cy
         ax1.plot(u[vis], v[vis], ".", ms=2, color=c, label=f"corner {i}")
         ax1.plot(ud, vd, "x", ms=10, mew=2, color=c)
-        ax1.plot(u[vis][0], v[vis][0], "o", ms=6, mfc="none", color=c)
+        if np.any(vis):  # the start: where the marker was first seen (a run may never see it)
+            ax1.plot(u[vis][0], v[vis][0], "o", ms=6, mfc="none", color=c)
         errs += [data[f"u{i}"] - data[f"ud{i}"], data[f"v{i}"] - data[f"vd{i}"]]
         ax2.plot(t[vis], (data[f"u{i}"] - data[f"ud{i}"])[vis], color=c, lw=1, label=f"u{i} - u*{i}")
         ax2.plot(t[vis], (data[f"v{i}"] - data[f"vd{i}"])[vis], color=c, lw=1, ls="--")
