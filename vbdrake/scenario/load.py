@@ -387,6 +387,10 @@ def validate(sc: S.Scenario) -> None:
         dup = sorted({k for k in kinds if kinds.count(k) > 1})
         if dup:
             raise ValueError(f"{label} has two !{dup[0]}: one of each at most")
+        if label == "tasks" and len(items) > 1:
+            raise ValueError(f"tasks has {', '.join('!' + k for k in kinds)}: one task at most "
+                             f"(each drives the walk: the reference velocity or its slot in "
+                             f"the generator)")
         for i, item in enumerate(items):
             try:
                 item_check = getattr(item, "validate", None)
@@ -395,6 +399,7 @@ def validate(sc: S.Scenario) -> None:
                 _validate_with_scenario(sc, item)
             except ValueError as exc:
                 raise ValueError(f"{label}[{i}] (!{type(item).__name__}): {exc}") from None
+    _validate_combination(sc)
 
 
 MAX_FORCE = 1e4  # N, each component of a push
@@ -448,6 +453,29 @@ def _validate_scene(scene: S.Scene) -> None:
         check.numbers(f"scene.obstacles[{i}].center", ob.center, 2, -big, big, unit="m",
                       what="x, y")
         check.number(f"scene.obstacles[{i}].radius", ob.radius, 0.01, 100.0, unit="m")
+
+
+def _validate_combination(sc: S.Scenario) -> None:
+    """What the items need of each other and of the scene."""
+    def index(items, kind):
+        return next((i for i, x in enumerate(items) if isinstance(x, kind)), None)
+
+    servo, markers = index(sc.tasks, S.Servo), index(sc.perception, S.MarkerFeatures)
+    if servo is not None and markers is None:
+        raise ValueError(f"tasks[{servo}] (!Servo) needs !MarkerFeatures perception (its "
+                         f"features): add perception: [!MarkerFeatures {{}}]")
+    if markers is not None and not sc.scene.posters:
+        raise ValueError(f"perception[{markers}] (!MarkerFeatures) detects the scene's first "
+                         f"poster, and scene.posters is empty")
+    if servo is not None and sc.is_humanoid and sc.tasks[servo].scheme != "coupled":
+        raise ValueError(f"tasks[{servo}] (!Servo): the humanoid runs the coupled scheme, got "
+                         f"scheme {sc.tasks[servo].scheme!r}")
+    footholds = index(sc.constraints, S.Footholds)
+    if footholds is not None and index(sc.perception, S.StereoTsdf) is None:
+        raise ValueError(f"constraints[{footholds}] (!Footholds) needs a height map: add "
+                         f"!StereoTsdf perception")
+    if sc.scene.occlusions and not sc.scene.posters:
+        raise ValueError("scene.occlusions hide the first poster, and scene.posters is empty")
 
 
 def _validate_with_scenario(sc: S.Scenario, item) -> None:
