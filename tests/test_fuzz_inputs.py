@@ -13,8 +13,12 @@ budget (:data:`BUDGET_S`, a subprocess timeout) and a memory budget (:data:`MEMO
 (an internal error: a traceback in traceback.txt).
 
 A drawn input the loader refuses is checked in-process (``vbdrake.cli.main``, stderr captured:
-milliseconds); one it accepts is run in a subprocess (seconds). The default test draws a few
-dozen inputs (derandomized: the same ones every time); ``-m slow`` draws many more.
+milliseconds); one it accepts is run in a subprocess (seconds). A drawn ``duration`` that
+loads is not run past the test's 0.2 s (its bound, 4 h, is the loader's). The default test
+draws 60 inputs (derandomized: the same ones every time, about a minute); ``-m slow`` draws
+1500 (about 10 min). ``VBDRAKE_FUZZ_EXAMPLES`` / ``VBDRAKE_FUZZ_SLOW_EXAMPLES`` change those
+counts, ``VBDRAKE_FUZZ_BUDGET_S`` the budget, ``VBDRAKE_FUZZ_VERBOSE=1`` (with ``-s``) prints
+every input and its outcome.
 """
 
 from __future__ import annotations

@@ -2,7 +2,6 @@
 stereo matcher, the TSDF; no Drake import."""
 
 import dataclasses as dc
-import math
 
 SCENES = ("floor-objects", "stairs")
 MATCHERS = ("bm", "sgbm", "sgbm3way")

@@ -158,9 +158,9 @@ class ShapeError(ValueError):
 
 
 def check_shapes(data, schema=S.Scenario, label: str = "") -> None:
-    """Raise ShapeError (a ValueError) naming the key where the raw YAML data has no mapping where the schema
-    has a block (a dataclass, a tagged union member) or no list where it has a list. (The
-    YAML reader would otherwise build a block from a scalar: ``robot: 5`` as
+    """Raise ShapeError (a ValueError) naming the key where the raw YAML data has no mapping
+    where the schema has a block (a dataclass, a tagged union member) or no list where it has
+    a list. (The YAML reader would otherwise build a block from a scalar: ``robot: 5`` as
     ``Reduced(closed_loop=5)``.) Scalars are the reader's to check."""
     origin, args = typing.get_origin(schema), typing.get_args(schema)
     where = label or "the scenario"
