@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from vbdrake import cli
@@ -289,6 +289,9 @@ COMMON = dict(derandomize=True, deadline=None, database=None,
 
 @settings(max_examples=int(os.environ.get("VBDRAKE_FUZZ_EXAMPLES", 60)), **COMMON)
 @given(inputs())
+# found by this test: a robot that never sees the marker crashed in its features plot
+# (IndexError, exit 3); it runs now
+@example(("vs-coupled", "initial_com[0]", "-367.70297309094326"))
 def test_every_input_is_refused_in_one_line_or_runs(case):
     check(*case)
 
