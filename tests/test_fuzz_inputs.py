@@ -333,14 +333,16 @@ FOUND = [
     ("vs-coupled", "scene.posters[0].marker_fraction", "1000000000.0"),  # OpenCV
     ("reconstruct-stairs", "perception[0].travel", "1000000000.0"),  # MemoryError 14 PiB
     ("reconstruct-stairs", "perception[0].max_depth", "1000000000.0"),  # MemoryError
-    ("reconstruct-stairs", "perception[0].camera_height", "1000000000.0"),  # MemoryError
+    ("reconstruct-stairs", "robot.camera.mount_z", "1000000000.0"),  # MemoryError (was
+    # perception[0].camera_height; the camera is the robot's now)
     ("reconstruct-stairs", "perception[0].voxel_size", "0.0001"),  # MemoryError 29.7 TiB
     ("reconstruct-stairs", "perception[0].heightmap_cell", "1e-09"),  # MemoryError 31.9 GiB
-    ("reconstruct-stairs", "perception[0].width", "100000"),  # MemoryError
-    ("reconstruct-stairs", "perception[0].height", "1000000000"),  # MemoryError
+    ("reconstruct-stairs", "robot.camera.width", "100000"),  # MemoryError (perception[0].width)
+    ("reconstruct-stairs", "robot.camera.height", "1000000000"),  # MemoryError (.height)
     ("reconstruct-stairs", "perception[0].block_size", "3"),  # OpenCV: SADWindowSize 5..255
     ("reconstruct-stairs", "perception[0].bilateral_diameter", "1000000000"),  # OpenCV OOM
-    ("reconstruct-stairs", "perception[0].camera_pitch_deg", "-22.5"),  # ZeroDivisionError
+    ("reconstruct-stairs", "robot.camera.pitch", "-0.39269908169872414"),  # ZeroDivisionError
+    # (perception[0].camera_pitch_deg=-22.5: the view's lower edge on the horizon)
     ("reconstruct-stairs", "scene.stairs.rise", "1000000000.0"),  # MemoryError 288 PiB
     ("reconstruct-stairs", "scene.objects[0].size", "[1e9, 1e9, 1e9]"),  # MemoryError
     ("rough-stairs", "perception[0].map_length", "1000000000.0"),  # MemoryError 8 PiB
@@ -359,7 +361,7 @@ FOUND = [
     ("reconstruct-stairs", "scene.stairs.count", "100000"),
     # refused (exit 2), but the line did not name the key
     ("reconstruct-stairs", "perception[0].voxel_size", "1e-09"),  # array is too big
-    ("reconstruct-stairs", "perception[0].width", "1000000000"),  # std::vector max_size()
+    ("reconstruct-stairs", "robot.camera.width", "1000000000"),  # std::vector max_size()
     ("planner-field", "tasks[0].landmark[0]", "1000000000.0"),  # planner grid must contain
     ("walk-forward", "walking.sampling_period", "1000000000.0"),  # duration 0.7 s is not...
     ("walk-forward", "walking.zmp_margin_x", "1000000000.0"),  # walking ZMP margins leave...

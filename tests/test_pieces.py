@@ -26,7 +26,8 @@ from vbdrake.locomotion.systems import CartTablePlant, WalkingPatternGenerator
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.perception.heightmap import HeightGrid
 from vbdrake.planning.config import PlannerConfig
-from vbdrake.planning.systems import VECTOR_FIELD_SIZE, VF_SIGN, VF_SPEED, VF_THETA0, VectorFieldPiece
+from vbdrake.planning.systems import FieldLinearization, VectorFieldPiece
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.model import camera_pose, image_bounds, project
 from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
@@ -62,16 +63,20 @@ class PerfectFeatures(LeafSystem):
         super().__init__()
         self._com = self.DeclareVectorInputPort("com_state", 9)
         self._yaw = self.DeclareVectorInputPort("trunk_yaw", 3)
-        self._x = self.DeclareDiscreteState(13)
+        self._x = self.DeclareDiscreteState(len(FeatureMeasurement.VECTOR_NAMES))
         self.DeclarePeriodicDiscreteUpdateEvent(0.1, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareStateOutputPort("features", self._x)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()),
+            lambda context, out: out.set_value(FeatureMeasurement.from_vector(
+                context.get_discrete_state(self._x).get_value())),
+            prerequisites_of_calc={self.xd_ticket()})
 
     def _sample(self, context, discrete_state):
         c = self._com.Eval(context)
         s, Z, visible = features_at(c[:2], float(self._yaw.Eval(context)[0]))
         discrete_state.get_mutable_vector(self._x).SetFromVector(
-            np.r_[s.reshape(-1), Z, float(visible)])
+            FeatureMeasurement(s, Z, visible).as_vector())
 
 
 def board_map():
@@ -82,9 +87,8 @@ def board_map():
 
 
 def field_vector():
-    vf = np.zeros(VECTOR_FIELD_SIZE)
-    vf[VF_THETA0], vf[VF_SIGN], vf[VF_SPEED] = FIELD_HEADING, 1.0, 0.2
-    return vf
+    return FieldLinearization(theta0=FIELD_HEADING, gradient=np.zeros(2), sign=1.0, lateral=0.0,
+                              region=0, speed=0.2)
 
 
 def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
@@ -108,7 +112,7 @@ def build(pieces_on=("footholds", "visual", "vector_field"), visual_on_at=None):
     ref = b.AddSystem(ConstantVectorSource([0.2, 0.0, 0.0]))  # walk (the field sets the speed)
     b.Connect(ref.get_output_port(), gen.get_reference_velocity_input_port())
     if "vector_field" in pieces_on:
-        vf = b.AddSystem(ConstantVectorSource(field_vector()))
+        vf = b.AddSystem(ConstantValueSource(Value[object](field_vector())))
         b.Connect(vf.get_output_port(), gen.GetInputPort("vector_field"))
     if "visual" in pieces_on:
         feat = b.AddNamedSystem("features", PerfectFeatures())
@@ -308,3 +312,76 @@ def test_no_subclass_of_the_walking_pattern_generator():
     for mod in pkgutil.walk_packages(vbdrake.__path__, "vbdrake."):
         importlib.import_module(mod.name)
     assert WalkingPatternGenerator.__subclasses__() == []
+
+
+def test_history_is_a_list_whose_copy_does_not_grow():
+    """The generator's history (every footstep placed, every solve time) behaves as the list
+    it replaces, and a deep copy, which Drake makes of the state at every tick, shares its
+    frozen part: copying it costs the same at 100 and at 100 000 items."""
+    from vbdrake.locomotion.gait import History
+
+    ref, h = [], History()
+    for k in range(1000):
+        ref.append(k * 0.5)
+        h.append(k * 0.5)
+        if k % 97 == 0:
+            c = copy.deepcopy(h)
+            assert list(c) == ref and len(c) == len(ref) and c[-1] == ref[-1]
+            c.append(-1.0)  # a copy is independent of its original
+            assert len(h) == len(ref)
+    assert h == ref and list(reversed(h)) == ref[::-1] and h[3:10] == ref[3:10]
+    assert h[-1] == ref[-1] and h[0] == ref[0]
+    h.replace(5, 99.0)  # inside a frozen chunk: copied on write, earlier copies unchanged
+    c = copy.deepcopy(h)
+    h.replace(6, 77.0)
+    assert c[5] == 99.0 and c[6] == ref[6] and h[6] == 77.0
+    big = History(range(100_000))
+    twin = copy.deepcopy(big)
+    assert twin._chunks is big._chunks  # the frozen part is shared, not copied
+    assert len(twin._tail) < 2 * History.CHUNK  # what a copy copies is bounded
+    assert list(twin) == list(range(100_000))
+
+
+def test_exclusive_pieces_share_a_slot_one_at_a_time():
+    """A mission's phases: the field and the velocity piece both own the velocity slot, which
+    is refused unless they are declared exclusive; then each drives the robot while it is the
+    active one, and both active at one tick is a clear error naming them."""
+    field = VectorFieldPiece(PlannerConfig(landmark=[6.0, 0.0], goal=[3.0, 0.0], phi_max=0.5))
+    with pytest.raises(ValueError, match="declare them exclusive"):
+        WalkingPatternGenerator(P, pieces=[VelocityPiece(), field])
+    with pytest.raises(ValueError, match="exclusive names 'servo'"):
+        WalkingPatternGenerator(P, pieces=[VelocityPiece(), field],
+                                exclusive=[("velocity", "servo")])
+
+    def diagram(velocity_on: float, field_on: float):
+        b = DiagramBuilder()
+        gen = b.AddNamedSystem("g", WalkingPatternGenerator(
+            P, pieces=[VelocityPiece(), VectorFieldPiece(field.config)],
+            exclusive=[("velocity", "vector_field")]))
+        plant = b.AddNamedSystem("cart_table", CartTablePlant(P, 0.005))
+        b.Connect(plant.GetOutputPort("com_state"), gen.get_com_state_input_port())
+        b.Connect(gen.GetOutputPort("zmp_reference"), plant.get_zmp_input_port())
+        # the velocity task turns at 0.3 rad/s; the field holds a heading of 0.05 rad
+        b.Connect(b.AddSystem(ConstantVectorSource([0.1, 0.0, 0.3])).get_output_port(),
+                  gen.get_reference_velocity_input_port())
+        b.Connect(b.AddSystem(ConstantValueSource(Value[object](field_vector()))).get_output_port(),
+                  gen.GetInputPort("vector_field"))
+        b.Connect(b.AddSystem(ConstantVectorSource([velocity_on])).get_output_port(),
+                  gen.get_active_input_port("velocity"))
+        b.Connect(b.AddSystem(ConstantVectorSource([field_on])).get_output_port(),
+                  gen.get_active_input_port("vector_field"))
+        return b.Build(), gen
+
+    for field_on in (0.0, 1.0):
+        d, gen = diagram(1.0 - field_on, field_on)
+        ctx = run(d, 6.0)
+        st = gen.generator_state(gen.GetMyContextFromRoot(ctx))
+        assert st.qp_failures == 0
+        yaw = float(st.theta_hat[0])
+        if field_on:  # the field's heading
+            assert abs(yaw - FIELD_HEADING) < 0.03
+        else:  # the velocity task's yaw rate, from the first step on
+            assert yaw > 0.8
+    d, gen = diagram(1.0, 1.0)
+    with pytest.raises(Exception, match="'velocity' and 'vector_field' are both active"):
+        run(d, 1.0)

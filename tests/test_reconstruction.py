@@ -119,18 +119,17 @@ def test_drake_depth_is_the_analytic_scene():
     st_ctx = built.plant.GetMyContextFromRoot(ctx)
     station.plant.set_com_position(station.plant.GetMyContextFromRoot(ctx), (0.6, 0.05))
     z = image_array(built.plant.GetOutputPort("left_camera_depth").Eval(st_ctx))
-    X = np.eye(4)
-    X[:3, :4] = built.plant.GetOutputPort("X_WC_left_camera").Eval(st_ctx).reshape(3, 4)
+    X = built.plant.GetOutputPort("X_WC_left_camera").Eval(st_ctx).GetAsMatrix4()
     assert X[0, 3] > 0.6  # the head moved with the CoM
-    oracle = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), X)
+    oracle = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(sc.robot.camera), X)
     near = np.isfinite(oracle) & (oracle < 4.0)
     assert near.mean() > 0.5
     assert np.median(np.abs(z[near] - oracle[near])) < 1e-4
     # The right camera is the left one moved B along the image x axis (rectified).
     Xr = X.copy()
-    Xr[:3, 3] += cfg.baseline * X[:3, 0]
+    Xr[:3, 3] += sc.robot.camera.baseline * X[:3, 0]
     zr = image_array(built.plant.GetOutputPort("right_camera_depth").Eval(st_ctx))
-    oracle_r = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(cfg), Xr)
+    oracle_r = scenes.render_depth(scenes.scene_boxes(sc.scene), intrinsics_of(sc.robot.camera), Xr)
     near = np.isfinite(oracle_r) & (oracle_r < 4.0)
     assert np.median(np.abs(zr[near] - oracle_r[near])) < 1e-4
 
@@ -144,7 +143,7 @@ def test_estimator_flags_a_frame_without_depth():
     from vbdrake.perception.systems import StereoFrame, TsdfEstimator
 
     sc = load_scenario("reconstruct-floor", ["reconstruction.width=160", "reconstruction.height=120"])
-    intr = intrinsics_of(sc.reconstruction)
+    intr = intrinsics_of(sc.robot.camera)
     X0 = initial_camera_pose(sc)
     est = TsdfEstimator(sc.reconstruction, intr, volume_bounds(sc), X0, 0.1, 0.01)
     sim = Simulator(est)
@@ -157,7 +156,7 @@ def test_estimator_flags_a_frame_without_depth():
     status = est.GetOutputPort("status").Eval(ctx)
     assert status[0] == 0 and status[1] == 1 and status[2] == 0  # fused, rejected, last ok
     assert "no valid depth" in est.history[-1]["reason"]
-    assert np.allclose(est.GetOutputPort("X_WC").Eval(ctx), X0[:3, :4].ravel())
+    assert np.allclose(est.GetOutputPort("X_WC").Eval(ctx).GetAsMatrix4(), X0)
     assert np.all(est.pipeline.volume.weight == 0)
     raycast = est.GetOutputPort("raycast_depth").Eval(ctx)
     assert (raycast.width(), raycast.height()) == (80, 60)  # tracking level 1

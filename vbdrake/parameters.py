@@ -216,3 +216,24 @@ class CameraParameters:
         """The camera's axes (columns) in the trunk frame: looking forward, pitched down."""
         c, s = math.cos(self.pitch), math.sin(self.pitch)
         return np.array([[0.0, -s, c], [-1.0, 0.0, 0.0], [0.0, -c, -s]])
+
+    def validate(self) -> None:
+        """Raise ValueError (one line: the key ``robot.camera.*`` and its allowed range) for a
+        camera that cannot render or is past a run's budgets (the images' pixels); the stereo
+        matcher's disparities against the width are judged with the scenario
+        (:func:`vbdrake.scenario.load.validate`)."""
+        from vbdrake import validation as v
+
+        v.integer("robot.camera.width", self.width, MIN_IMAGE, MAX_IMAGE, unit="px")
+        v.integer("robot.camera.height", self.height, MIN_IMAGE, MAX_IMAGE, unit="px")
+        v.number("robot.camera.fov_y", self.fov_y, math.radians(10.0), math.radians(120.0),
+                 unit="rad (10 to 120 deg)")
+        v.positive("robot.camera.baseline", self.baseline, 1.0, unit="m")
+        v.number("robot.camera.pitch", self.pitch, 0.0, 0.5 * math.pi,
+                 unit="rad (below the horizontal)")
+        v.number("robot.camera.mount_x", self.mount_x, -1.0, 1.0, unit="m (ahead of the CoM)")
+        v.number("robot.camera.mount_y", self.mount_y, -1.0, 1.0, unit="m")
+        v.number("robot.camera.mount_z", self.mount_z, -1.0, 2.0, unit="m (above the CoM)")
+
+
+MIN_IMAGE, MAX_IMAGE = 32, 2048  # px, each side of the camera's images

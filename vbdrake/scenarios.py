@@ -10,12 +10,10 @@ run's ``status`` (see :func:`run_scenario`).
 
 import contextlib
 import csv
-import dataclasses as dc
 import glob
 import json
 import math
 import os
-import re
 import shutil
 import time
 import traceback
@@ -24,13 +22,31 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from vbdrake import resources
-from vbdrake.scenario.load import (ShapeError, check_path, check_shapes, describe, field_type,
-                                   normalize_tags, resolve_key, set_path, validate)
+from vbdrake.scenario.build import (  # noqa: F401 (the diagram's helpers, used here and by users)
+    STATUSES,
+    BuiltDiagram,
+    worst_status,
+    mean_velocity,
+    push_schedule,
+    standard_loggers,
+    zoh_source,
+)
+from vbdrake.scenario.load import (
+    ShapeError,
+    check_path,
+    check_shapes,
+    describe,
+    field_type,
+    key_part,
+    normalize_tags,
+    resolve_key,
+    set_path,
+    validate,
+)
 from vbdrake.scenario.schema import Push, Scenario, VelocityCommand  # noqa: F401 (the schema)
+from vbdrake.values import log_output
 
 DIAGRAMS_DIR = resources.diagrams_dir()  # diagrams/ of the installed package or the checkout
 
@@ -65,21 +81,6 @@ def _yaml_problem(exc) -> str:
     if context and cmark is not None:
         text += f" ({context} from line {cmark.line + 1}, column {cmark.column + 1})"
     return text
-
-
-def key_part(dotted: str, part: str) -> tuple[str, list[int]]:
-    """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
-    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
-    if not m:
-        raise ValueError(f"bad scenario key {dotted!r}: {part!r} is not a field name "
-                         f"(with [i] indices)")
-    indices = []
-    for raw in re.findall(r"\[([^\]]*)\]", m.group(2)):
-        if not raw.strip().isdigit():
-            raise ValueError(f"bad scenario key {dotted!r}: [{raw}] is not an index "
-                             f"(0, 1, ...)")
-        indices.append(int(raw))
-    return m.group(1), indices
 
 
 def parse_override(text: str):
@@ -177,94 +178,17 @@ def _expected(data: dict, key: str) -> str:
 # ----------------------------------------------------------------------------------------
 # The diagram
 # ----------------------------------------------------------------------------------------
-@dc.dataclass
-class BuiltDiagram:
-    """A scenario's diagram and what the runner needs from it (made by
-    :func:`vbdrake.scenario.build.build`, which keeps the whole :class:`~vbdrake.scenario.build.
-    Assembly` in ``assembly``).
-
-    ``loggers`` must hold the standard ones of :func:`standard_loggers` (com, zmp,
-    com_ref, yaw, phase, left, right, ref, push); the hooks add the components' outputs:
-    ``extra_columns(context) -> {column: array}`` (same length as the logs),
-    ``extra_metrics(table, context) -> dict`` and ``after_run(out_dir, table, context)``
-    (extra files and plots).
-    """
-
-    diagram: object
-    generator: object  # the WalkingPatternGenerator
-    plant: object  # has a ``com_state`` output port (the station)
-    loggers: dict
-    extra_columns: object = None
-    extra_metrics: object = None
-    after_run: object = None
-    initialize: object = None  # initialize(root_context): set the initial state
-    systems: dict = dc.field(default_factory=dict)
-    # whether the scenario's reference_velocity source drives the generator (metrics.json's
-    # reference_velocity is null when another system -- a servo, the planner -- does)
-    reference_connected: bool = True
-    assembly: object = None
-    # points (x, y) the walk is expected to pass, start first, for the replay's camera
-    # (viz.meshcat_walking.frame_walk); None: the scenario's commanded_path()
-    view_path: object = None
-
-
-def zoh_source(times, values):
-    """A TrajectorySource holding ``values[i]`` from ``times[i]`` on."""
-    times = list(times)
-    values = [np.asarray(v, float) for v in values]
-    if len(times) == 1:
-        times = [times[0], times[0] + 1.0]
-        values = [values[0], values[0]]
-    else:
-        times = times + [times[-1] + 1.0]
-        values = values + [values[-1]]
-    traj = PiecewisePolynomial.ZeroOrderHold(times, np.column_stack(values))
-    return TrajectorySource(traj)
-
-
-def push_schedule(scenario: Scenario):
-    times, forces = [0.0], [np.zeros(2)]
-    for p in sorted(scenario.pushes, key=lambda p: p.t):
-        times += [p.t, p.t + p.duration]
-        forces += [np.array(p.force, float), np.zeros(2)]
-    # Merge duplicate times (a push at t = 0).
-    out_t, out_f = [], []
-    for t, f in zip(times, forces):
-        if out_t and abs(t - out_t[-1]) < 1e-12:
-            out_f[-1] = f
-        else:
-            out_t.append(t); out_f.append(f)
-    return out_t, out_f
-
-
-def standard_loggers(builder, dt: float, com_port, zmp_port, gen, ref_port, push_port,
-                     **more) -> dict:
-    """The loggers :func:`trajectory_table` reads (every kind provides them), plus ``more``
-    (name -> output port), all at the control rate."""
-    ports = {"com": com_port, "zmp": zmp_port, "com_ref": gen.GetOutputPort("com_reference"),
-             "yaw": gen.GetOutputPort("trunk_yaw"), "phase": gen.GetOutputPort("support_phase"),
-             "left": gen.GetOutputPort("left_foot_pose"),
-             "right": gen.GetOutputPort("right_foot_pose"), "ref": ref_port, "push": push_port,
-             **more}
-    loggers = {}
-    for name, port in ports.items():
-        loggers[name] = LogVectorOutput(port, builder, dt)
-        loggers[name].set_name(f"log_{name}")
-    return loggers
-
-
-# ----------------------------------------------------------------------------------------
-# Running and writing results
-# ----------------------------------------------------------------------------------------
 TRAJECTORY_COLUMNS = [
     "t", "com_x", "com_y", "com_z", "comd_x", "comd_y", "comdd_x", "comdd_y", "zmp_x", "zmp_y",
     "yaw", "support", "ref_vx", "ref_vy", "ref_wz", "push_x", "push_y", "com_ref_x", "com_ref_y",
     "left_x", "left_y", "left_z", "left_yaw", "right_x", "right_y", "right_z", "right_yaw",
 ]
-SUPPORT_NAMES = {0: "double", 1: "left", 2: "right"}
+SUPPORT_NAMES = {0: "double", 1: "left", 2: "right"}  # SupportPhase's support codes
 
 
 def trajectory_table(rd: BuiltDiagram, context) -> dict[str, np.ndarray]:
+    from vbdrake.locomotion.systems import SupportPhase
+
     logs = {k: lg.FindLog(context) for k, lg in rd.loggers.items()}
     t = logs["com"].sample_times()
     d = {k: logs[k].data() for k in logs}
@@ -274,7 +198,8 @@ def trajectory_table(rd: BuiltDiagram, context) -> dict[str, np.ndarray]:
         "t": t[:n], "com_x": c[0], "com_y": c[1], "com_z": c[2], "comd_x": c[3], "comd_y": c[4],
         "comdd_x": c[6], "comdd_y": c[7], "zmp_x": d["zmp"][0, :n], "zmp_y": d["zmp"][1, :n],
         "yaw": d["yaw"][0, :n],
-        "support": np.array([SUPPORT_NAMES[int(round(v))] for v in d["phase"][0, :n]]),
+        "support": np.array([SUPPORT_NAMES[int(round(v))]
+                             for v in d["phase"][SupportPhase.index("support"), :n]]),
         "ref_vx": d["ref"][0, :n], "ref_vy": d["ref"][1, :n], "ref_wz": d["ref"][2, :n],
         "push_x": d["push"][0, :n], "push_y": d["push"][1, :n],
         "com_ref_x": d["com_ref"][0, :n], "com_ref_y": d["com_ref"][1, :n],
@@ -317,20 +242,6 @@ def steady_window(scenario: Scenario) -> tuple[float, float]:
             if k >= 1:
                 return start, start + k * sway
     return math.nan, math.nan
-
-
-def mean_velocity(table, t0: float, t1: float) -> list[float]:
-    t = table["t"]
-    sel = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
-    if not np.any(sel):
-        return [math.nan] * 3
-    yaw = table["yaw"][sel]
-    vx, vy = table["comd_x"][sel], table["comd_y"][sel]
-    c, s = np.cos(yaw), np.sin(yaw)
-    yaw_all = np.unwrap(table["yaw"])
-    i0, i1 = np.nonzero(sel)[0][[0, -1]]
-    wz = (yaw_all[i1] - yaw_all[i0]) / (t[i1] - t[i0]) if i1 > i0 else math.nan
-    return [float(np.mean(c * vx + s * vy)), float(np.mean(-s * vx + c * vy)), float(wz)]
 
 
 def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
@@ -386,15 +297,6 @@ def compute_metrics(scenario: Scenario, table, st, wall_s: float, fell: bool,
 # The run's status, metrics.json and its folder
 # ----------------------------------------------------------------------------------------
 # A run's status, from best to worst (the worst of its sub-runs for a comparison).
-STATUSES = ("ok", "failed", "fell", "interrupted", "error")
-
-
-def worst_status(statuses) -> str:
-    """The worst of ``statuses`` in :data:`STATUSES` order (an unknown one counts as error)."""
-    return max((s if s in STATUSES else "error" for s in statuses), key=STATUSES.index,
-               default="ok")
-
-
 def run_status(metrics: dict) -> str:
     """``fell`` if the robot fell; ``failed`` if a controller failed (``qp_failures``,
     ``wbc_failures`` or any other ``*_failures`` count above 0); else ``ok``; or a worse status
@@ -750,7 +652,7 @@ def _run_into(scenario: Scenario, out: Path, state: dict, meshcat=None, realtime
     from vbdrake.viz import plots as vplots
 
     for component in components_of(scenario):  # one may run several diagrams (a comparison)
-        result = component.run(scenario, out, meshcat=meshcat, realtime=realtime,
+        result = component.run(out, run_scenario, meshcat=meshcat, realtime=realtime,
                                progress=progress, plots=plots)
         if result is not None:
             return result

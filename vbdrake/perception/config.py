@@ -43,15 +43,9 @@ class ReconstructionConfig:
 
     travel: float = 2.0  # m the camera moves forward while reconstructing
 
-    # The stereo head: two RgbdSensors rectified by construction (same orientation, the right
-    # one B along the image x axis), on a head frame that follows the CoM.
-    width: int = 640
-    height: int = 480
-    fov_y_deg: float = 45.0
-    baseline: float = 0.14  # m (humanoid_model.CAMERA_BASELINE)
-    camera_pitch_deg: float = 32.0  # optical axis below the horizontal (CAMERA_PITCH)
-    camera_height: float = 1.40  # m, optical centres above the floor
-    camera_forward: float = 0.10  # m, optical centres ahead of the CoM
+    # The stereo head is the robot's (the one camera model, vbdrake.parameters.CameraParameters:
+    # intrinsics, baseline, pitch, mount; robot.camera in a scenario): two RgbdSensors rectified
+    # by construction (same orientation, the right one B along the image x axis).
     camera_period: float = 0.1  # s between stereo frames
     # Camera noise (thesis ch. 1: a walking robot's images are poor): Gaussian noise of
     # ``noise_sigma`` grey levels per image and a vertical motion blur of ``motion_blur_px``.
@@ -95,19 +89,14 @@ class ReconstructionConfig:
 
     def validate(self) -> None:
         """Raise ValueError (one line: the key and its allowed range) for a value that cannot
-        run or is past a run's budgets (image sizes, voxels: the TSDF's box is judged with the
-        scenario, :func:`vbdrake.scenario.load.validate`)."""
+        run or is past a run's budgets (the camera is the robot's, ``robot.camera``, bounded by
+        :meth:`vbdrake.parameters.CameraParameters.validate`; the disparity range against its
+        width and the TSDF's box are judged with the scenario,
+        :func:`vbdrake.scenario.load.validate`)."""
         from vbdrake import validation as v
 
         v.choice("matcher", self.matcher, MATCHERS)
         v.positive("travel", self.travel, 100.0, unit="m")
-        v.integer("width", self.width, MIN_IMAGE, MAX_IMAGE, unit="px")
-        v.integer("height", self.height, MIN_IMAGE, MAX_IMAGE, unit="px")
-        v.number("fov_y_deg", self.fov_y_deg, 10.0, 120.0, unit="deg")
-        v.positive("baseline", self.baseline, 1.0, unit="m")
-        v.number("camera_pitch_deg", self.camera_pitch_deg, 0.0, 90.0, unit="deg")
-        v.positive("camera_height", self.camera_height, 3.0, unit="m")
-        v.number("camera_forward", self.camera_forward, -1.0, 1.0, unit="m")
         v.number("camera_period", self.camera_period, 0.01, 10.0, unit="s")
         v.boolean("camera_noise", self.camera_noise)
         v.nonnegative("noise_sigma", self.noise_sigma, 100.0, unit="grey levels")
@@ -122,10 +111,6 @@ class ReconstructionConfig:
         if self.num_disparities % 16:
             raise ValueError(f"num_disparities must be a multiple of 16 in [16, 512] px, "
                              f"got {self.num_disparities}")
-        if self.min_disparity + self.num_disparities >= self.width:
-            raise ValueError(f"min_disparity + num_disparities ({self.min_disparity} + "
-                             f"{self.num_disparities}) must be under the image width "
-                             f"{self.width} px")
         v.positive("max_depth", self.max_depth, 20.0, unit="m")
         v.positive("depth_edge_jump", self.depth_edge_jump, 10.0, unit="m")
         v.number("voxel_size", self.voxel_size, 0.001, 0.5, unit="m")
@@ -153,6 +138,3 @@ class ReconstructionConfig:
                  unit="(at most max_weight)")
         v.number("heightmap_cell", self.heightmap_cell, 0.001, 1.0, unit="m")
         v.boolean("record_frames", self.record_frames)
-
-
-MIN_IMAGE, MAX_IMAGE = 32, 2048  # px, each side of the stereo images

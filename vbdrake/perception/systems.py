@@ -17,9 +17,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from vbdrake.parameters import CameraParameters
 from vbdrake.perception import stereo as st
 from vbdrake.perception.config import ReconstructionConfig
 from vbdrake.perception.heightmap import HeightGrid
+from vbdrake.values import pose_from_vector
 
 
 def image_array(image) -> np.ndarray:
@@ -61,10 +63,12 @@ class StereoDepth(LeafSystem):
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
-                 offset: float, seed: int = 0):
+                 offset: float, seed: int = 0, baseline: float | None = None):
         super().__init__()
         self._cfg = cfg
         self._intr = intr
+        # the pair's baseline (m): the camera model's (vbdrake.parameters.CameraParameters)
+        self._baseline = CameraParameters().baseline if baseline is None else float(baseline)
         block = cfg.noisy_block_size if cfg.camera_noise else cfg.block_size
         self._matcher = st.make_matcher(cfg.matcher, block, cfg.min_disparity, cfg.num_disparities)
         self._rng = np.random.default_rng(seed)
@@ -94,7 +98,8 @@ class StereoDepth(LeafSystem):
             gl = st.degrade(gl, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
             gr = st.degrade(gr, cfg.noise_sigma, cfg.motion_blur_px, self._rng)
         t0 = time.perf_counter()
-        disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx)
+        disp, depth = st.depth_from_pair(self._matcher, gl, gr, cfg, self._intr.fx,
+                                         self._baseline)
         self.stereo_ms.append(1e3 * (time.perf_counter() - t0))
         return StereoFrame(math.nan, disp, depth, gl, gr)
 
@@ -130,22 +135,23 @@ class TsdfEstimator(LeafSystem):
 
     Every ``period`` s (from ``offset``, just after StereoDepth's update) a new stereo frame is
     filtered, tracked (ICP, frame to model), fused and raycast. ``X_WC`` is the estimated
-    left camera pose, the 12 entries of [R_WC | p_WC] row by row; ``status`` = (frames
-    fused, frames rejected, 1 if the last frame was accepted, its capture time).
+    left camera pose (a ``RigidTransform``); ``status`` = (frames fused, frames rejected, 1 if
+    the last frame was accepted, its capture time).
     ``raycast_depth`` (ImageDepth32F, z-depth from X_WC) and ``raycast_normals`` ((H, W, 3)
     world, unit) are the surface prediction at the last pose, at the resolution of the finest
     tracking level (``track_level``: 320x240 by default); ``heightmap`` a
     :class:`~vbdrake.perception.heightmap.HeightGrid` of the ground (x, y grid in world, z, NaN
     unknown).
 
-    ``X_WC_odometry`` (optional, 12 like ``X_WC``): the camera pose from the robot's own
+    ``X_WC_odometry`` (optional, a ``RigidTransform``): the camera pose from the robot's own
     odometry (joint encoders and the kinematics). When connected, ICP starts from the motion
     it reports since the last fused frame, applied to the last estimate, instead of from a
     constant-velocity guess; the estimate still comes from ICP against the model.
 
     The TSDF volume (tens of MB) lives in this system, not in the context (a context copy
-    per update would cost more than the fusion): the discrete state holds the pose and the
-    counters, and an initialization event starts a new volume.
+    per update would cost more than the fusion): the discrete state holds the pose (its named
+    vector, :func:`vbdrake.values.pose_as_vector`) and the counters, and an initialization
+    event starts a new volume.
     """
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, bounds, X_WC0: np.ndarray,
@@ -159,14 +165,16 @@ class TsdfEstimator(LeafSystem):
         self.pipeline = None
         self._new_pipeline()
         self._frame_port = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
-        self._odometry_port = self.DeclareVectorInputPort("X_WC_odometry", 12)
+        self._odometry_port = self.DeclareAbstractInputPort("X_WC_odometry",
+                                                            Value(RigidTransform()))
         self._odometry_last = None
         self._pose = self.DeclareDiscreteState(np.concatenate([self._X_WC0[:3, :4].ravel(),
                                                                [0, 0, 0, math.nan]]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._init)
         ticket = {self.discrete_state_ticket(self._pose)}
-        self.DeclareVectorOutputPort("X_WC", 12, self._calc_pose, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("X_WC", lambda: Value(RigidTransform()), self._calc_pose,
+                                       prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("status", 4, self._calc_status, prerequisites_of_calc=ticket)
         from pydrake.systems.sensors import ImageDepth32F
 
@@ -205,8 +213,7 @@ class TsdfEstimator(LeafSystem):
         self._last_t = frame.t
         guess, odo = None, None
         if self._odometry_port.HasValue(context):
-            odo = np.eye(4)
-            odo[:3, :4] = np.asarray(self._odometry_port.Eval(context)).reshape(3, 4)
+            odo = self._odometry_port.Eval(context).GetAsMatrix4()
             if self._odometry_last is not None:
                 guess = self.pipeline.X_WC @ (np.linalg.inv(self._odometry_last) @ odo)
         res = self.pipeline.process(frame.depth, guess)
@@ -220,7 +227,7 @@ class TsdfEstimator(LeafSystem):
             [res.X_WC[:3, :4].ravel(), [p.frames, p.rejected, float(res.accepted), frame.t]]))
 
     def _calc_pose(self, context, out):
-        out.SetFromVector(context.get_discrete_state(self._pose).value()[:12])
+        out.set_value(pose_from_vector(context.get_discrete_state(self._pose).value()[:12]))
 
     def _calc_status(self, context, out):
         out.SetFromVector(context.get_discrete_state(self._pose).value()[12:])
@@ -254,15 +261,16 @@ class FrameRecorder(LeafSystem):
     stereo depth when ``keep_images`` (for the benchmark's replay). Publishes only."""
 
     def __init__(self, cfg: ReconstructionConfig, intr: st.Intrinsics, period: float,
-                 offset: float, keep_images: bool = False):
+                 offset: float, keep_images: bool = False, baseline: float | None = None):
         super().__init__()
         from pydrake.systems.sensors import ImageDepth32F
 
+        self._baseline = CameraParameters().baseline if baseline is None else float(baseline)
         self._cfg = cfg
         self._intr = intr
         self._keep = keep_images
         self.frames: list[dict] = []
-        self._X = self.DeclareVectorInputPort("X_WC_true", 12)
+        self._X = self.DeclareAbstractInputPort("X_WC_true", Value(RigidTransform()))
         self._depth = self.DeclareAbstractInputPort("depth_true", Value(ImageDepth32F()))
         self._stereo = self.DeclareAbstractInputPort("stereo_frame", Value[object](StereoFrame()))
         self.DeclarePeriodicPublishEvent(period, offset, self._record)
@@ -272,11 +280,10 @@ class FrameRecorder(LeafSystem):
         frame = self._stereo.Eval(context)
         if frame.depth is None or (self.frames and self.frames[-1]["t"] == frame.t):
             return
-        X = np.eye(4)
-        X[:3, :4] = self._X.Eval(context).reshape(3, 4)
+        X = self._X.Eval(context).GetAsMatrix4()
         z = image_array(self._depth.Eval(context)).astype(np.float32)
         z[~np.isfinite(z) | (z <= 0)] = np.nan
-        bad, density = st.bad_pixel_rate(frame.disparity, z, self._intr.fx, self._cfg.baseline,
+        bad, density = st.bad_pixel_rate(frame.disparity, z, self._intr.fx, self._baseline,
                                          1.0, self._cfg.max_depth)
         rec = {"t": frame.t, "X_WC": X, "depth_true_half": z[::2, ::2].copy(),
                "bad_pixel_rate": bad, "stereo_density": density}

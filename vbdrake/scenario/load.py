@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import re
 import types
 import typing
 
@@ -39,6 +40,9 @@ ALIASES = {
     "servo.camera_period": ("perception[{i}].camera_period", "MarkerFeatures"),
     "servo.": ("tasks[{i}].", "Servo"),
     "reconstruction.scene": ("scene.terrain", None),
+    "reconstruction.width": ("robot.camera.width", None),
+    "reconstruction.height": ("robot.camera.height", None),
+    "reconstruction.baseline": ("robot.camera.baseline", None),
     "reconstruction.objects": ("scene.objects", None),
     "reconstruction.stairs": ("scene.stairs", None),
     "reconstruction.": ("perception[{i}].", "StereoTsdf"),
@@ -50,7 +54,7 @@ ALIASES = {
     "rough.map_height_bias": ("constraints[{i}].map_height_bias", "Footholds"),
 }
 # the list each tag lives in, and the tag an untagged item of that list is (the first member)
-LISTS = {"Velocity": "tasks", "Planner": "tasks", "Servo": "tasks",
+LISTS = {"Velocity": "tasks", "Planner": "tasks", "Servo": "tasks", "Drive": "tasks",
          "MarkerFeatures": "perception", "StereoTsdf": "perception", "Footholds": "constraints"}
 UNTAGGED = {"tasks": "Velocity", "perception": "MarkerFeatures", "constraints": "Footholds"}
 
@@ -194,8 +198,6 @@ def check_shapes(data, schema=S.Scenario, label: str = "") -> None:
 def check_path(data: dict, dotted: str) -> None:
     """Raise ValueError if ``dotted`` names no field of the scenario schema (union members by
     the data's tags; a field that is not a list indexed)."""
-    from vbdrake.scenarios import key_part
-
     node, raw = S.Scenario, data
     parts = dotted.split(".")
     for i, part in enumerate(parts):
@@ -219,8 +221,6 @@ def check_path(data: dict, dotted: str) -> None:
 def field_type(data: dict, dotted: str):
     """The schema type of the field ``dotted`` names (checked by :func:`check_path`; union
     members by the data's tags)."""
-    from vbdrake.scenarios import key_part
-
     node, raw = S.Scenario, data
     for part in dotted.split("."):
         base, indices = key_part(dotted, part)
@@ -259,8 +259,6 @@ def set_path(data: dict, dotted: str, value) -> None:
     """Set ``dotted`` (checked by :func:`check_path`) to ``value`` in the scenario's YAML data;
     a field the data leaves out starts from its default. Raises ValueError for an index out of
     range (naming the list and its length)."""
-    from vbdrake.scenarios import key_part
-
     steps = []
     for part in dotted.split("."):
         base, indices = key_part(dotted, part)
@@ -298,6 +296,21 @@ def set_path(data: dict, dotted: str, value) -> None:
             args = typing.get_args(node_schema)
             node_schema = args[0] if args else None
             node = node[k]
+
+
+def key_part(dotted: str, part: str) -> tuple[str, list[int]]:
+    """``force[1]`` -> ("force", [1]); raises ValueError naming ``dotted``."""
+    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*((?:\[[^\]]*\]\s*)*)", part)
+    if not m:
+        raise ValueError(f"bad scenario key {dotted!r}: {part!r} is not a field name "
+                         f"(with [i] indices)")
+    indices = []
+    for raw in re.findall(r"\[([^\]]*)\]", m.group(2)):
+        if not raw.strip().isdigit():
+            raise ValueError(f"bad scenario key {dotted!r}: [{raw}] is not an index "
+                             f"(0, 1, ...)")
+        indices.append(int(raw))
+    return m.group(1), indices
 
 
 # ----------------------------------------------------------------------------------------
@@ -379,6 +392,13 @@ def validate(sc: S.Scenario) -> None:
                      unit="deg (the neck's limits)")
     else:
         check.boolean("robot.closed_loop", robot.closed_loop)
+    robot.camera.validate()
+    if isinstance(robot, S.Reduced):  # its camera follows the CoM (the humanoid's: its head)
+        h = sc.walking.com_height + robot.camera.mount_z
+        if not 0.0 < h <= MAX_SCENE_HEIGHT:
+            raise ValueError(f"robot.camera.mount_z {robot.camera.mount_z:g} m puts the camera "
+                             f"{h:g} m above the floor (walking.com_height + mount_z): it must "
+                             f"be in (0, {MAX_SCENE_HEIGHT:g}] m")
     _validate_scene(sc.scene)
     # perception, tasks, constraints: one of each kind at most
     for label, items in (("perception", sc.perception), ("tasks", sc.tasks),
@@ -481,6 +501,11 @@ def _validate_combination(sc: S.Scenario) -> None:
 def _validate_with_scenario(sc: S.Scenario, item) -> None:
     """What an item's own validate cannot judge: its fit with the rest of the scenario."""
     if isinstance(item, S.StereoTsdf):
+        width = sc.robot.camera.width
+        if item.min_disparity + item.num_disparities >= width:
+            raise ValueError(f"min_disparity + num_disparities ({item.min_disparity} + "
+                             f"{item.num_disparities}) must be under the image width "
+                             f"robot.camera.width {width} px")
         _tsdf_budget(sc, item)
     elif isinstance(item, S.Footholds):
         foot = sc.walking.foot
@@ -521,7 +546,8 @@ def _tsdf_budget(sc: S.Scenario, cfg: S.StereoTsdf) -> None:
         from vbdrake.perception.experiment import volume_bounds
 
         lo, hi = volume_bounds(sc)
-        keys = "travel, max_depth, camera_height, camera_pitch_deg, fov_y_deg, volume_margin"
+        keys = ("travel, max_depth, volume_margin; robot.camera.mount_x, mount_z, pitch, "
+                "fov_y, width, height; walking.com_height")
     ext = [float(b - a) for a, b in zip(lo, hi)]
     voxels = math.prod(math.ceil(e / cfg.voxel_size) + 1 for e in ext)
     if voxels > check.MAX_VOXELS:

@@ -27,7 +27,7 @@ import typing
 
 from vbdrake import validation as check
 from vbdrake.locomotion.footholds import FootholdParameters
-from vbdrake.parameters import WalkingParameters
+from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
 from vbdrake.perception.config import ReconstructionConfig, SceneObject, StairsConfig
 from vbdrake.servo.features import PosterConfig
@@ -43,6 +43,9 @@ class Reduced:
     a head frame that follows its CoM and trunk yaw."""
 
     closed_loop: bool = True  # the generator reads the measured CoM (False: its own plan)
+    # The head camera (the one camera model: intrinsics, the stereo baseline, pitch and mount on
+    # the head frame, for the servo's camera and the stereo pair alike).
+    camera: CameraParameters = dc.field(default_factory=CameraParameters)
     # Fell: CoM farther than this from the support feet (the reduced model has no ground).
     fall_distance: float = 0.6
 
@@ -52,6 +55,9 @@ class Humanoid:
     """The MultibodyPlant humanoid held by the whole-body controller."""
 
     plant_time_step: float = 0.001  # s, MultibodyPlant discrete step (SAP)
+    # The head cameras' intrinsics (the one camera model); where they sit, their baseline and
+    # pitch are the model's camera frames (made from the same model's defaults).
+    camera: CameraParameters = dc.field(default_factory=CameraParameters)
     controller_period: float = 0.001  # s, whole-body QP rate (1 ms or 2 ms)
     # The neck tilts the head down (deg) so that the stereo pair sees the ground from about
     # 0.3 m ahead of the feet (the cameras' own 32 deg pitch alone starts the view 1 m ahead).
@@ -164,6 +170,34 @@ MAX_VELOCITY = 10.0  # m/s, rad/s: a reference velocity's components
 MAX_COMMANDS = 10_000
 
 
+# The walking envelope a driven robot is held in (vbdrake drive): (min, max) of the reference
+# velocity's vx (m/s), vy (m/s) and yaw rate (rad/s), robot frame.
+DRIVE_ENVELOPE = {"vx": (-0.15, 0.3), "vy": (-0.1, 0.1), "yaw_rate": (-0.3, 0.3)}
+
+
+@dc.dataclass
+class Drive:
+    """Track the reference velocity the user sets live (``vbdrake drive``, :mod:`vbdrake.drive`):
+    the velocity task with its source, the ``commands``, replaced by Meshcat sliders (vx, vy,
+    yaw rate) read every ``period`` s. Each slider spans its range (min, max), within
+    :data:`DRIVE_ENVELOPE`; zero on every slider is a stop (in double support)."""
+
+    vx: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["vx"]))
+    vy: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["vy"]))
+    yaw_rate: list[float] = dc.field(default_factory=lambda: list(DRIVE_ENVELOPE["yaw_rate"]))
+    period: float = 0.05  # s, how often the sliders are read
+
+    def validate(self) -> None:
+        for name, (lo_max, hi_max) in DRIVE_ENVELOPE.items():
+            r = getattr(self, name)
+            if not (len(r) == 2 and all(math.isfinite(x) for x in r)
+                    and lo_max <= r[0] <= 0.0 <= r[1] <= hi_max):
+                raise ValueError(f"{name} must be (min, max) with {lo_max} <= min <= 0 <= max "
+                                 f"<= {hi_max} (the walking envelope), got {r!r}")
+        if not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"period must be a positive number, got {self.period!r}")
+
+
 @dc.dataclass
 class Planner(PlannerConfig):
     """Walk the vector field of the shortest paths that keep the landmark in view (ch. 5)."""
@@ -175,7 +209,7 @@ class Servo(ServoConfig):
     decoupled (Dune et al.) or both compared."""
 
 
-Task = typing.Union[Velocity, Planner, Servo]
+Task = typing.Union[Velocity, Planner, Servo, Drive]
 
 
 # ----------------------------------------------------------------------------------------

@@ -32,9 +32,8 @@ def target_poster(scenario):
 
 class MarkerPerception(Component):
     def camera_model(self):
-        from vbdrake.parameters import CameraParameters
-
-        return CameraParameters()
+        """The robot's camera model (:class:`~vbdrake.parameters.CameraParameters`)."""
+        return self.scenario.robot.camera
 
     def cameras(self, asm):
         from pydrake.systems.sensors import CameraInfo
@@ -193,9 +192,9 @@ class ServoTask(Component):
                       self.marker.camera_model(),
                       title=f"{self.scenario.name}: visual features ({robot})")
 
-    def run(self, scenario, out, **kw):
+    def run(self, out, run_scenario, **kw):
         if self.config.scheme != "compare":
             return None
         from vbdrake.servo.experiment import run_comparison
 
-        return run_comparison(scenario, self.config, out, **kw)
+        return run_comparison(self.scenario, self.config, out, run_scenario, **kw)
