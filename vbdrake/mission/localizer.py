@@ -249,16 +249,21 @@ class LocalizerConfig:
     max_residual_px: float = 3.0
 
     def validate(self) -> None:
-        for name in ("pixel_sigma", "gate", "max_age", "max_residual_px"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"localizer.{name} must be a positive number, got {v!r}")
+        """Raise ValueError (one line: the key ``localizer.*`` and its allowed range) for a
+        value that cannot run."""
+        from vbdrake import validation as v
+
+        v.boolean("localizer.refine", self.refine)
+        v.positive("localizer.pixel_sigma", self.pixel_sigma, 100.0, unit="px")
         for name in ("measurement_floor", "process_noise"):
-            v = getattr(self, name)
-            if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
-                raise ValueError(f"localizer.{name} must be 3 numbers >= 0, got {v!r}")
-        if self.reset_after < 1:
-            raise ValueError(f"localizer.reset_after must be >= 1, got {self.reset_after!r}")
+            v.numbers(f"localizer.{name}", getattr(self, name), 3, 0.0, 10.0,
+                      what="x, y in m, yaw in rad" + (" per sqrt(s)" if name == "process_noise"
+                                                      else ""))
+        v.number("localizer.gate", self.gate, 0.0, lo_open=True, inf_ok=True,
+                 unit="(a Mahalanobis distance)")
+        v.integer("localizer.reset_after", self.reset_after, 1, 1000, unit="outliers in a row")
+        v.positive("localizer.max_age", self.max_age, v.MAX_DURATION, unit="s")
+        v.positive("localizer.max_residual_px", self.max_residual_px, 100.0, unit="px")
 
 
 @dc.dataclass(frozen=True)
@@ -414,10 +419,11 @@ class LandmarkLocalizer(LeafSystem):
                  config: LocalizerConfig | None = None, *, period: float = 0.1,
                  offset: float = 0.0, marker_size: float | None = None):
         super().__init__()
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"LandmarkLocalizer: period must be positive, got {period!r}")
-        if not (math.isfinite(com_height) and com_height > 0):
-            raise ValueError(f"LandmarkLocalizer: com_height must be positive, got {com_height!r}")
+        from vbdrake import validation as v
+
+        v.number("LandmarkLocalizer: period", period, 0.001, 10.0, unit="s")
+        v.number("LandmarkLocalizer: offset", offset, 0.0, 10.0, unit="s")
+        v.number("LandmarkLocalizer: com_height", com_height, 0.1, 3.0, unit="m")
         self.poster, self.cam, self.com_height = poster, cam, float(com_height)
         self.marker_size = poster.marker_size if marker_size is None else float(marker_size)
         self.filter = PoseFilter(config)

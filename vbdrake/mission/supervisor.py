@@ -102,25 +102,31 @@ class MissionConfig:
     always_active: list[str] = dc.field(default_factory=list)
 
     def validate(self) -> None:
-        v = self.terrain_velocity
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise ValueError(f"mission.terrain_velocity must be 3 finite numbers, got {v!r}")
+        """Raise ValueError (one line: the key ``mission.*`` and its allowed range) for a value
+        that cannot run, or a phase that would walk on no piece."""
+        from vbdrake import validation as v
+
+        v.boolean("mission.terrain", self.terrain)
+        v.numbers("mission.terrain_velocity", self.terrain_velocity, 3, -10.0, 10.0,
+                  what="vx, vy in m/s, yaw rate in rad/s")
         for name in ("plan_timeout", "terrain_timeout", "servo_timeout"):
-            x = getattr(self, name)
-            if not (x > 0):  # .inf allowed
-                raise ValueError(f"mission.{name} must be a positive number (.inf: none), "
-                                 f"got {x!r}")
-        for name in ("max_acceleration", "max_yaw_acceleration", "converged_error"):
-            x = getattr(self, name)
-            if not (math.isfinite(x) and x > 0):
-                raise ValueError(f"mission.{name} must be a positive number, got {x!r}")
-        if not (math.isfinite(self.min_target_pixels) and self.min_target_pixels >= 0):
-            raise ValueError(f"mission.min_target_pixels must be a number >= 0, got "
-                             f"{self.min_target_pixels!r}")
-        if self.confirm_ticks < 1:
-            raise ValueError(f"mission.confirm_ticks must be >= 1, got {self.confirm_ticks!r}")
-        if not self.stand_piece:
-            raise ValueError("mission.stand_piece must name the velocity piece")
+            v.number(f"mission.{name}", getattr(self, name), 0.0, v.MAX_DURATION, lo_open=True,
+                     unit="s (.inf: none)", inf_ok=True)
+        v.positive("mission.max_acceleration", self.max_acceleration, 10.0, unit="m/s^2")
+        v.positive("mission.max_yaw_acceleration", self.max_yaw_acceleration, 100.0,
+                   unit="rad/s^2")
+        v.positive("mission.converged_error", self.converged_error, 10.0)
+        v.nonnegative("mission.min_target_pixels", self.min_target_pixels, 2048.0, unit="px")
+        v.integer("mission.confirm_ticks", self.confirm_ticks, 1, 1000, unit="ticks")
+        for name in ("plan_pieces", "terrain_pieces", "servo_pieces", "always_active"):
+            pieces = getattr(self, name)
+            if not (isinstance(pieces, (list, tuple))
+                    and all(isinstance(p, str) and p for p in pieces)):
+                raise ValueError(f"mission.{name} must be a list of piece names, got "
+                                 f"{pieces!r}")
+        if not (isinstance(self.stand_piece, str) and self.stand_piece):
+            raise ValueError(f"mission.stand_piece must name the velocity piece, got "
+                             f"{self.stand_piece!r}")
         for phase in ("plan", "terrain", "servo"):
             if not self.phase_pieces(phase) and (phase != "terrain" or self.terrain):
                 raise ValueError(f"mission.{phase}_pieces is empty: the {phase} phase would "
@@ -223,8 +229,9 @@ class MissionLogic:
     def __init__(self, config: MissionConfig | None = None, period: float = 0.1):
         self.config = config if config is not None else MissionConfig()
         self.config.validate()
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"MissionLogic: period must be positive, got {period!r}")
+        from vbdrake import validation as v
+
+        v.number("MissionLogic: period", period, 0.001, 10.0, unit="s")
         self.period = float(period)
 
     def initial_state(self) -> MissionState:
@@ -384,8 +391,10 @@ class MissionSupervisor(LeafSystem):
         super().__init__()
         self.logic = MissionLogic(config, period)
         self.config = self.logic.config
-        if not (math.isfinite(focal) and focal > 0):
-            raise ValueError(f"MissionSupervisor: focal must be positive (px), got {focal!r}")
+        from vbdrake import validation as v
+
+        v.positive("MissionSupervisor: focal", focal, 1e5, unit="px")
+        v.number("MissionSupervisor: offset", offset, 0.0, 10.0, unit="s")
         self.focal = float(focal)
         self.s_star = None if s_star is None else np.asarray(s_star, float).reshape(8)
         self.period, self.offset = float(period), float(offset)

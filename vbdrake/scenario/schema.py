@@ -188,14 +188,14 @@ class Drive:
     period: float = 0.05  # s, how often the sliders are read
 
     def validate(self) -> None:
-        for name, (lo_max, hi_max) in DRIVE_ENVELOPE.items():
-            r = getattr(self, name)
-            if not (len(r) == 2 and all(math.isfinite(x) for x in r)
-                    and lo_max <= r[0] <= 0.0 <= r[1] <= hi_max):
-                raise ValueError(f"{name} must be (min, max) with {lo_max} <= min <= 0 <= max "
-                                 f"<= {hi_max} (the walking envelope), got {r!r}")
-        if not (math.isfinite(self.period) and self.period > 0):
-            raise ValueError(f"period must be a positive number, got {self.period!r}")
+        for name, (lo, hi) in DRIVE_ENVELOPE.items():
+            unit = "rad/s" if name == "yaw_rate" else "m/s"
+            r = check.numbers(name, getattr(self, name), 2, lo, hi, unit=unit,
+                              what="the slider's min, max, within the walking envelope")
+            if not r[0] <= 0.0 <= r[1]:
+                raise ValueError(f"{name} must be (min, max) with min <= 0 <= max (zero is the "
+                                 f"stop), in {check.interval(lo, hi)} {unit}, got {r!r}")
+        check.number("period", self.period, 0.005, 1.0, unit="s")
 
 
 @dc.dataclass
