@@ -64,18 +64,24 @@ def desired_features(scenario, cam: CameraParameters, with_depths: bool = False)
     rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
-        raise ValueError(not_visible(cfg, poster))
+        raise ValueError(not_visible(cfg, poster, cam))
     s, Z = features_from_corners(corners, cam, poster.marker_size)
     return (s, Z) if with_depths else s
 
 
-def not_visible(cfg, poster) -> str:
+def not_visible(cfg, poster, cam: CameraParameters, on_head: bool = False) -> str:
     """The error of a target the camera does not detect from the goal pose (names what it
-    depends on)."""
+    depends on: the poster, the camera model ``robot.camera``, and where the camera is: its
+    mount and pitch above the CoM at walking.com_height, or ``on_head``, the humanoid's head
+    camera frame)."""
+    where = ("on the humanoid's head (its camera frame)" if on_head else
+             f"pitch {cam.pitch:g} rad, mount_x {cam.mount_x:g}, mount_y {cam.mount_y:g}, "
+             f"mount_z {cam.mount_z:g} m from the CoM at walking.com_height")
     return (f"servo.goal {cfg.goal}: the target is not visible from the goal pose (the first "
             f"poster, scene.posters[0]: center {poster.center}, yaw {poster.yaw:g}, size "
-            f"{poster.size:g}, marker_fraction {poster.marker_fraction:g}; the camera at "
-            f"walking.com_height)")
+            f"{poster.size:g}, marker_fraction {poster.marker_fraction:g}; the camera "
+            f"robot.camera: width {cam.width}, height {cam.height} px, fov_y {cam.fov_y:g} "
+            f"rad, {where})")
 
 
 def decoupled_walking(params, cfg):
@@ -132,7 +138,7 @@ def humanoid_desired_features(scenario, cam: CameraParameters):
     rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
-        raise ValueError(not_visible(cfg, poster))
+        raise ValueError(not_visible(cfg, poster, cam, on_head=True))
     s, Z = features_from_corners(corners, cam, poster.marker_size)
     # As the FeatureStabilizer presents the measured ones: in the model camera's orientation.
     R_WA = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(plant_ctx).rotation().matrix()
