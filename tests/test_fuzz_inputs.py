@@ -5,7 +5,8 @@ drawn to break it (NaN, +-inf, 0, negatives, 1e9, 1e300, wrong types: strings, l
 nested ones, booleans where numbers go, YAML that does not parse) either
 
 * exits 2 with exactly one line on stderr that names the key (no traceback), or
-* runs: exit 0 (ok) or 1 (the robot fell or a controller failed), within its budget.
+* runs: exit 0 (ok) or 1 (the robot fell or a controller failed), within its budget
+  (``--no-meshcat``, but for a ``!Drive`` task: its sliders are Meshcat's).
 
 Every run is short (``--set duration=0.2`` before the drawn override) and has a wall-clock
 budget (:data:`BUDGET_S`, a subprocess timeout) and a memory budget (:data:`MEMORY_BYTES`,
@@ -43,6 +44,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from vbdrake import cli
+from vbdrake.scenario.schema import Drive
 from vbdrake.scenarios import list_scenarios, load_scenario
 
 SCENARIOS = sorted(list_scenarios())
@@ -90,8 +92,9 @@ SPECIAL_INTS = [0, -1, 1, 2, 3, 10**9, -10**9, 2**31, 2**63, 10**30]
 # YAML texts as a user types them (some not valid YAML, some tagged)
 RAW_TEXTS = ["", "abc", "[", "{", "]", "1e9", "-1e9", "1e-9", ".nan", ".inf", "-.inf", "nan",
              "inf", "~", "null", "yes", "no", "0x10", "1_000", "!Bogus {}", "!Humanoid {}",
-             "!Reduced {}", "!Velocity {}", "[1, [2, [3]]]", "{a: {b: 1}}", "'quoted'",
-             "a: b", "- 1", "{{}}", "[,]", "&a 1", "*a", "!!binary aGk=", "1.5.2", "--1"]
+             "!Reduced {}", "!Velocity {}", "!Drive {}", "[1, [2, [3]]]", "{a: {b: 1}}",
+             "'quoted'", "a: b", "- 1", "{{}}", "[,]", "&a 1", "*a", "!!binary aGk=", "1.5.2",
+             "--1"]
 
 
 class Raw(str):
@@ -203,9 +206,15 @@ def _limit_memory():
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
 
 
-def argv_for(name: str, key: str, text: str, out) -> list[str]:
+def argv_for(name: str, key: str, text: str, out, meshcat: bool = False) -> list[str]:
+    """``vbdrake run`` with the override; without Meshcat unless ``meshcat`` (a ``!Drive``
+    task's sliders are Meshcat's: without it the task is refused at build)."""
     return ["run", name, "--set", f"duration={DURATION}", "--set", f"{key}={text}",
-            "--no-meshcat", "--quiet", "--out", str(out)]
+            *([] if meshcat else ["--no-meshcat"]), "--quiet", "--out", str(out)]
+
+
+def needs_meshcat(scenario) -> bool:
+    return any(isinstance(task, Drive) for task in scenario.tasks)
 
 
 def cli_in_process(argv) -> tuple[int, str]:
@@ -251,7 +260,8 @@ def outcome(name: str, key: str, text: str) -> tuple[str, str]:
         else:
             if scenario.duration > DURATION:  # a valid --set duration: the test's is the budget
                 return "ran", f"(duration {scenario.duration} accepted; not run)"
-            code, err = cli_subprocess(argv)
+            code, err = cli_subprocess(argv_for(name, key, text, Path(tmp) / "run",
+                                                meshcat=needs_meshcat(scenario)))
     lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("WARNING:drake")]
     if code is None:
         return "past budget", (f"past {BUDGET_S:g} s or {MEMORY_BYTES / 2**30:g} GB; "
@@ -292,6 +302,11 @@ COMMON = dict(derandomize=True, deadline=None, database=None,
 # found by this test: a robot that never sees the marker crashed in its features plot
 # (IndexError, exit 3); it runs now
 @example(("vs-coupled", "initial_com[0]", "-367.70297309094326"))
+# after main's one camera model: the target not visible from the goal was refused without
+# naming the camera's key; it names robot.camera's fields now
+@example(("vs-coupled", "robot.camera.width", "32"))
+# a !Drive task reads Meshcat's sliders: run with Meshcat, it runs (without: refused at build)
+@example(("walk-forward", "tasks[0]", "!Drive {}"))
 def test_every_input_is_refused_in_one_line_or_runs(case):
     check(*case)
 
@@ -387,4 +402,7 @@ def test_the_keys_reach_every_kind_of_field():
     assert "scene.posters[0].center[2]" in keys["vs-coupled"]
     assert "robot.plant_time_step" in keys["humanoid-walk"]
     assert "walking.foot.width" in keys["walk-forward"]
+    assert "robot.camera.pitch" in keys["reconstruct-stairs"]
+    assert "tasks[0].vx[1]" in keys["drive-reduced"]
+    assert "tasks[0].period" in keys["drive-humanoid"]
     assert all(len(k) > 60 for k in keys.values())
