@@ -25,6 +25,7 @@ import dataclasses as dc
 import math
 import typing
 
+from vbdrake import validation as check
 from vbdrake.locomotion.footholds import FootholdParameters
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
@@ -104,8 +105,7 @@ class MarkerFeatures:
     camera_period: float = 0.1  # s, rendering and detection rate (the MPC's)
 
     def validate(self) -> None:
-        if not (math.isfinite(self.camera_period) and self.camera_period > 0):
-            raise ValueError(f"camera_period must be a positive number, got {self.camera_period!r}")
+        check.number("camera_period", self.camera_period, 0.01, 10.0, unit="s")
 
 
 @dc.dataclass
@@ -118,6 +118,12 @@ class StereoTsdf(ReconstructionConfig):
     # The map's extent ahead of the initial CoM (m) and to each side.
     map_length: float = 4.0
     map_half_width: float = 1.0
+
+    def validate(self) -> None:
+        super().validate()
+        check.boolean("evaluate", self.evaluate)
+        check.positive("map_length", self.map_length, 100.0, unit="m")
+        check.positive("map_half_width", self.map_half_width, 20.0, unit="m")
 
 
 Perception = typing.Union[MarkerFeatures, StereoTsdf]
@@ -144,20 +150,24 @@ class Velocity:
     commands: list[VelocityCommand] = dc.field(default_factory=list)
 
     def validate(self) -> None:
-        for label, v in [("reference_velocity", self.reference_velocity)] + [
+        for label, vel in [("reference_velocity", self.reference_velocity)] + [
                 (f"commands[{i}].v", c.v) for i, c in enumerate(self.commands)]:
-            if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{label} must be 3 finite numbers (vx, vy, yaw rate), got {v!r}")
-        if not self.stop_time > 0:
-            raise ValueError(f"stop_time must be positive (.inf: never), got {self.stop_time!r}")
+            check.numbers(label, vel, 3, -MAX_VELOCITY, MAX_VELOCITY,
+                          what="vx, vy in m/s, yaw rate in rad/s")
+        check.number("stop_time", self.stop_time, 0.0, check.MAX_DURATION, lo_open=True,
+                     unit="s", inf_ok=True)
+        check.length("commands", self.commands, MAX_COMMANDS)
         times = {}
         for i, c in enumerate(self.commands):
-            if not (math.isfinite(c.t) and c.t >= 0):
-                raise ValueError(f"commands[{i}].t must be a time >= 0, got {c.t!r}")
+            check.number(f"commands[{i}].t", c.t, 0.0, check.MAX_DURATION, unit="s")
             if c.t in times:
                 raise ValueError(f"commands[{times[c.t]}] and commands[{i}] both start at "
                                  f"t = {c.t!r}")
             times[c.t] = i
+
+
+MAX_VELOCITY = 10.0  # m/s, rad/s: a reference velocity's components
+MAX_COMMANDS = 10_000
 
 
 # The walking envelope a driven robot is held in (vbdrake drive): (min, max) of the reference
@@ -178,14 +188,14 @@ class Drive:
     period: float = 0.05  # s, how often the sliders are read
 
     def validate(self) -> None:
-        for name, (lo_max, hi_max) in DRIVE_ENVELOPE.items():
-            r = getattr(self, name)
-            if not (len(r) == 2 and all(math.isfinite(x) for x in r)
-                    and lo_max <= r[0] <= 0.0 <= r[1] <= hi_max):
-                raise ValueError(f"{name} must be (min, max) with {lo_max} <= min <= 0 <= max "
-                                 f"<= {hi_max} (the walking envelope), got {r!r}")
-        if not (math.isfinite(self.period) and self.period > 0):
-            raise ValueError(f"period must be a positive number, got {self.period!r}")
+        for name, (lo, hi) in DRIVE_ENVELOPE.items():
+            unit = "rad/s" if name == "yaw_rate" else "m/s"
+            r = check.numbers(name, getattr(self, name), 2, lo, hi, unit=unit,
+                              what="the slider's min, max, within the walking envelope")
+            if not r[0] <= 0.0 <= r[1]:
+                raise ValueError(f"{name} must be (min, max) with min <= 0 <= max (zero is the "
+                                 f"stop), in {check.interval(lo, hi)} {unit}, got {r!r}")
+        check.number("period", self.period, 0.005, 1.0, unit="s")
 
 
 @dc.dataclass
@@ -219,13 +229,14 @@ class Footholds(FootholdParameters):
     def validate(self) -> None:
         FootholdParameters(**{f.name: getattr(self, f.name)
                               for f in dc.fields(FootholdParameters)}).validate()
-        k = self.known_start
-        if len(k) != 4 or not (k[0] < k[1] and k[2] < k[3]):
+        big = check.MAX_COORDINATE
+        k = check.numbers("known_start", self.known_start, 4, -big, big, unit="m",
+                          what="x0, x1, y0, y1")
+        if not (k[0] < k[1] and k[2] < k[3]):
             raise ValueError(f"known_start must be (x0, x1, y0, y1) with x0 < x1 and y0 < y1, "
                              f"got {k}")
-        if not (math.isfinite(self.map_height_bias) and abs(self.map_height_bias) < 0.1):
-            raise ValueError(f"map_height_bias must be a finite number under 0.1 m, "
-                             f"got {self.map_height_bias!r}")
+        check.number("map_height_bias", self.map_height_bias, -0.1, 0.1, lo_open=True,
+                     hi_open=True, unit="m")
 
 
 Constraint = typing.Union[Footholds]
