@@ -50,7 +50,7 @@ def set_sliders(meshcat, v):
 def drive_run(meshcat, robot: str, plan, duration: float):
     """Build ``drive-<robot>`` and simulate it, setting the sliders to ``v`` at each ``t`` of
     ``plan`` [(t, v)] (None: a click on Stop); returns (scenario, the built diagram, the
-    trajectory table with the robot's columns, the generator's state)."""
+    trajectory table with the robot's columns, the generator's state, the root context)."""
     sc = drive.drive_scenario(robot, [f"duration={duration}"])
     rd = build(sc, meshcat)
     simulator = Simulator(rd.diagram)
@@ -69,7 +69,7 @@ def drive_run(meshcat, robot: str, plan, duration: float):
     n = len(table["t"])
     table.update({k: np.asarray(v)[:n] for k, v in rd.extra_columns(context).items()})
     st = rd.generator.generator_state(rd.generator.GetMyContextFromRoot(context))
-    return sc, rd, table, st
+    return sc, rd, table, st, context
 
 
 def check_tracking(segments, commands):
@@ -110,7 +110,7 @@ def test_reduced_robot_walks_where_the_sliders_point_and_stops(meshcat):
             (10.4, (0.2, 0.0, 0.2)),  # forward, turning left
             (15.2, (-0.15, 0.0, 0.0)),  # backward
             (20.0, None)]  # Stop: the sliders back to zero
-    sc, _, table, st = drive_run(meshcat, "reduced", plan, duration=23.0)
+    sc, _, table, st, _ = drive_run(meshcat, "reduced", plan, duration=23.0)
     assert [meshcat.GetSliderValue(n) for n in SLIDERS] == [0.0, 0.0, 0.0]
     segments = drive.drive_segments(table, sc.walking)
     for s in segments:
@@ -122,14 +122,14 @@ def test_reduced_robot_walks_where_the_sliders_point_and_stops(meshcat):
 
 def test_humanoid_walks_where_the_sliders_point_and_stops(meshcat):
     plan = [(0.0, (0.2, 0.0, 0.0)), (5.6, (0.0, 0.0, 0.0))]  # forward, then released
-    sc, rd, table, st = drive_run(meshcat, "humanoid", plan, duration=9.0)
+    sc, rd, table, st, context = drive_run(meshcat, "humanoid", plan, duration=9.0)
     segments = drive.drive_segments(table, sc.walking)
     for s in segments:
         print(s)
     check_tracking(segments, [plan[0][1]])
     check_stopped(table, st, since=8.0, speed=0.01)
     assert table["pelvis_z"].min() > 0.5  # no fall
-    assert rd.systems["wbc"].failures == 0
+    assert rd.systems["wbc"].counters(context)["failures"] == 0
 
 
 def test_sliders_hold_the_envelope_stop_zeroes_them_end_ends(meshcat):
