@@ -1,12 +1,13 @@
 """The robot's pose from the landmark's marker (vbdrake.mission.localizer): the PnP pose
 against the closed form (the true corners projected from a known pose), its error statistics
 under corner noise, the filter against the recursive mean and its outlier gate, and the
-LeafSystem in a small diagram fed by synthetic features."""
+LeafSystem in a small diagram fed by synthetic features; a pillar's faces seen together."""
 
 import math
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -23,7 +24,7 @@ from vbdrake.mission.localizer import (
     robot_pose_from_marker,
 )
 from vbdrake.parameters import CameraParameters, WalkingParameters
-from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.features import MarkerDetections, PosterConfig
 from vbdrake.servo.model import camera_pose, image_bounds, marker_bearing, project
 
 CAM = CameraParameters()
@@ -147,34 +148,11 @@ def test_corner_noise_error_statistics(distance, across_cm):
 def render_corners(pose, poster=POSTER):
     """The marker's corners as the detector finds them in the image Drake renders (VTK) from
     the camera of the robot at ``pose`` (None: not found)."""
-    from pydrake.geometry import (
-        DepthRange,
-        DepthRenderCamera,
-        ColorRenderCamera,
-        MakeRenderEngineVtk,
-        RenderEngineVtkParams,
-        SceneGraph,
-    )
-    from pydrake.math import RigidTransform, RotationMatrix
-    from pydrake.systems.sensors import RgbdSensor
-
-    from vbdrake.servo.experiment import _core
+    from vbdrake.servo.experiment import render_image
     from vbdrake.servo.features import add_poster, detect_corners, features_from_corners
 
-    b = DiagramBuilder()
-    sg = b.AddSystem(SceneGraph())
-    sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-    add_poster(sg, poster)
-    R_WC, p_WC = camera_pose(pose[:2], pose[2], CAM, H)
-    core = _core(CAM)
-    sensor = b.AddSystem(RgbdSensor(sg.world_frame_id(), RigidTransform(RotationMatrix(R_WC), p_WC),
-                                    ColorRenderCamera(core, False),
-                                    DepthRenderCamera(core, DepthRange(0.06, 29.0))))
-    b.Connect(sg.get_query_output_port(), sensor.query_object_input_port())
-    diagram = b.Build()
-    context = diagram.CreateDefaultContext()
-    rgb = np.asarray(sensor.color_image_output_port().Eval(
-        sensor.GetMyContextFromRoot(context)).data)
+    rgb = render_image(lambda sg: add_poster(sg, poster), *camera_pose(pose[:2], pose[2], CAM, H),
+                       CAM)
     corners = detect_corners(rgb, poster.marker_id)
     return None if corners is None else features_from_corners(corners, CAM, poster.marker_size)[0]
 
@@ -306,27 +284,32 @@ OCCLUDED = (3.0, 4.5)
 
 
 class SyntheticFeatures(LeafSystem):
-    """The FeatureEstimator's ``features`` (13) of the robot walking :func:`walk`: the true
-    corners with 0.2 px of noise (seeded per sample), lost while OCCLUDED."""
+    """The FeatureEstimator's ``markers`` (a MarkerDetections of the poster's marker) of the
+    robot walking :func:`walk`: the true corners with 0.2 px of noise (seeded per sample),
+    lost while OCCLUDED."""
 
     def __init__(self, period=0.1, seed=0):
         super().__init__()
         self.period, self.seed = period, seed
-        self._x = self.DeclareDiscreteState(13)
+        none = MarkerDetections.none([POSTER.marker_id])
+        self._x = self.DeclareDiscreteState(none.as_vector())
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareStateOutputPort("features", self._x)
+        self.DeclareAbstractOutputPort(
+            "markers", lambda: Value[object](none),
+            lambda context, out: out.set_value(MarkerDetections.from_vector(
+                context.get_discrete_state(self._x).get_value())))
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
         x = discrete_state.get_mutable_vector(self._x)
         if OCCLUDED[0] <= t + 1e-9 < OCCLUDED[1]:
-            x.SetAtIndex(12, 0.0)  # s, Z keep their last values, as the estimator's
+            x.SetFromVector(MarkerDetections.none([POSTER.marker_id]).as_vector())
             return
         k = int(round(t / self.period))
         s = corners_seen(walk(t)) + np.random.default_rng((self.seed, k)).normal(
             0.0, 0.2 * PX, (4, 2))
-        x.SetFromVector(np.r_[s.reshape(-1), np.full(4, 2.5), 1.0])
+        x.SetFromVector(MarkerDetections([POSTER.marker_id], [s], [True]).as_vector())
 
 
 def localizer_diagram(velocity=False):
@@ -334,7 +317,7 @@ def localizer_diagram(velocity=False):
     feats = b.AddNamedSystem("features", SyntheticFeatures())
     loc = b.AddNamedSystem("localizer", LandmarkLocalizer(POSTER, CAM, H, period=0.1,
                                                           offset=0.01))
-    b.Connect(feats.get_output_port(), loc.GetInputPort("features"))
+    b.Connect(feats.get_output_port(), loc.GetInputPort("markers"))
     if velocity:
         v = b.AddSystem(ConstantVectorSource([0.1, 0.0, 0.0]))
         b.Connect(v.get_output_port(), loc.GetInputPort("velocity"))
@@ -387,10 +370,110 @@ def test_localizer_outputs_do_not_feed_through_and_bad_inputs_are_refused():
         for o in range(loc.num_output_ports()):
             assert not loc.HasDirectFeedthrough(i, o)
     context = loc.CreateDefaultContext()
-    f = np.r_[corners_seen(pose_facing(POSTER, 2.0)).reshape(-1), np.full(4, 2.0), 1.0]
-    f[3] = np.nan
-    loc.GetInputPort("features").FixValue(context, f)
-    with pytest.raises(ValueError, match="features"):
+    s = corners_seen(pose_facing(POSTER, 2.0))
+    s[1, 1] = np.nan
+    loc.GetInputPort("markers").FixValue(context, MarkerDetections([POSTER.marker_id], [s],
+                                                                   [True]))
+    with pytest.raises(ValueError, match="markers"):
         Simulator(loc, context).AdvanceTo(0.05)  # the update at t = 0
     with pytest.raises(ValueError, match="com_height"):
         LandmarkLocalizer(POSTER, CAM, -1.0)
+
+
+# -- a pillar's faces seen together ------------------------------------------------------
+def pillar_and_pose(rho, off_deg, pillar=None):
+    """The mission's pillar (at the origin unless given) and the robot ``rho`` m from its
+    axis, at ``off_deg`` from the first face's normal, facing the axis."""
+    from vbdrake.mission.config import Pillar
+
+    pillar = pillar or Pillar(center=[0.0, 0.0])
+    a = pillar.yaw + math.radians(off_deg)
+    p = np.asarray(pillar.center) + rho * np.array([math.cos(a), math.sin(a)])
+    return pillar, np.array([p[0], p[1], a + math.pi])
+
+
+def faces_seen(pillar, pose, cam=CAM):
+    """marker id -> corners (4, 2) of the faces whose front the camera sees (the face's
+    normal towards the camera), each inside the image."""
+    R, p = camera_pose(pose[:2], pose[2], cam, H)
+    out = {}
+    for face in pillar.faces():
+        n = np.array([math.cos(face.yaw), math.sin(face.yaw), 0.0])
+        if n @ (p - np.asarray(face.center)) <= 0:
+            continue
+        s, Z = project(face.marker_corners_W(), R, p)
+        x0, x1, y0, y1 = image_bounds(cam, 0.0)
+        if np.all(Z > 0) and np.all((s[:, 0] > x0) & (s[:, 0] < x1) & (s[:, 1] > y0)
+                                    & (s[:, 1] < y1)):
+            out[face.marker_id] = s
+    return out
+
+
+@pytest.mark.parametrize("rho, off_deg", [(2.0, 0.0), (2.5, 30.0), (3.0, 45.0), (1.6, 135.0)])
+def test_pose_from_the_faces_seen_is_the_true_pose(rho, off_deg):
+    from vbdrake.mission.localizer import robot_pose_from_markers
+
+    pillar, pose = pillar_and_pose(rho, off_deg)
+    seen = faces_seen(pillar, pose)
+    assert len(seen) == (1 if off_deg % 90 == 0 else 2)
+    faces = {f.marker_id: f for f in pillar.faces()}
+    m = robot_pose_from_markers(seen, faces, CAM, H)
+    assert np.all(np.abs(pose_error(m.pose, pose)) < 1e-6)
+    assert m.residual_px < 1e-6
+    assert robot_pose_from_markers({}, faces, CAM, H) is None
+    assert robot_pose_from_markers({49: next(iter(seen.values()))}, faces, CAM, H) is None
+
+
+def test_two_faces_pin_the_sideways_error_one_far_marker_leaves():
+    """At 3.2 m, 40 deg off the first face (both faces in view), 0.3 px of corner noise:
+    across the line of sight the two faces together are more precise than the more frontal
+    one alone (measured, 200 draws: 1.3 against 2.1 cm RMS); unbiased."""
+    from vbdrake.mission.localizer import robot_pose_from_markers
+
+    pillar, pose = pillar_and_pose(3.2, 40.0)
+    faces = {f.marker_id: f for f in pillar.faces()}
+    seen = faces_seen(pillar, pose)
+    assert len(seen) == 2
+    frontal = pillar.ids[0]
+    los = pose[:2] - np.asarray(pillar.center)
+    across = np.array([-los[1], los[0]]) / np.linalg.norm(los)
+    rng = np.random.default_rng(7)
+    both, one = [], []
+    for _ in range(200):
+        noisy = {i: s + rng.normal(0.0, 0.3 * PX, s.shape) for i, s in seen.items()}
+        both.append(robot_pose_from_markers(noisy, faces, CAM, H).pose)
+        one.append(robot_pose_from_markers({frontal: noisy[frontal]}, faces, CAM, H).pose)
+    e_both = np.array([pose_error(p, pose) for p in both])
+    e_one = np.array([pose_error(p, pose) for p in one])
+    rms_both = math.sqrt(np.mean((e_both[:, :2] @ across) ** 2))
+    rms_one = math.sqrt(np.mean((e_one[:, :2] @ across) ** 2))
+    assert rms_both < 0.75 * rms_one, (rms_both, rms_one)
+    assert abs(np.mean(e_both[:, :2] @ across)) < 3 * rms_both / math.sqrt(200) + 1e-3
+
+
+def render_pillar(pillar, pose):
+    """The camera's image of the pillar (Drake's renderer) at ``pose``: marker id -> detected
+    corners (normalized)."""
+    from vbdrake.mission.landmark import add_pillar
+    from vbdrake.servo.experiment import render_image
+    from vbdrake.servo.features import detect_markers, normalized_corners
+
+    rgb = render_image(lambda sg: add_pillar(None, sg, pillar),
+                       *camera_pose(pose[:2], pose[2], CAM, H), CAM)
+    return {i: normalized_corners(c, CAM) for i, c in detect_markers(rgb).items()}
+
+
+@pytest.mark.parametrize("rho, off_deg", [(1.5, 0.0), (2.5, 30.0), (2.5, 45.0), (3.5, 50.0)])
+def test_the_rendered_pillar_is_seen_round_it_and_gives_the_pose(rho, off_deg):
+    """Drake's render of the mission's pillar: its faces are found from head on to 50 deg off
+    the first face (the first face within 45 deg, or the next one), the pose within 3 cm
+    and 1 deg."""
+    from vbdrake.mission.localizer import robot_pose_from_markers
+
+    pillar, pose = pillar_and_pose(rho, off_deg)
+    seen = render_pillar(pillar, pose)
+    frontal = pillar.ids[int(round(off_deg / 90.0)) % 4]  # within 45 deg of its normal
+    assert frontal in seen and set(seen) <= set(faces_seen(pillar, pose))
+    m = robot_pose_from_markers(seen, {f.marker_id: f for f in pillar.faces()}, CAM, H)
+    e = pose_error(m.pose, pose)
+    assert math.hypot(e[0], e[1]) < 0.03 and abs(e[2]) < math.radians(1.0)

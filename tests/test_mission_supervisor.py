@@ -7,8 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -27,6 +28,7 @@ from vbdrake.mission.supervisor import (
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import PlannerConfig
 from vbdrake.planning.systems import VectorFieldPiece
+from vbdrake.servo.features import FeatureMeasurement
 from vbdrake.servo.systems import VisualServoPiece
 from vbdrake.terrain.systems import FootholdPiece
 
@@ -276,6 +278,22 @@ def zoh(times, values):
         list(times), np.column_stack([np.asarray(v, float) for v in values])))
 
 
+class AsFeatures(LeafSystem):
+    """A FeatureMeasurement's named vector (13) as the typed value."""
+
+    def __init__(self):
+        super().__init__()
+        self._v = self.DeclareVectorInputPort("vector", 13)
+        self.DeclareAbstractOutputPort(
+            "features", lambda: Value[object](FeatureMeasurement.lost()),
+            lambda context, out: out.set_value(
+                FeatureMeasurement.from_vector(self._v.Eval(context))))
+
+
+def features_value(*args, **kw):
+    return FeatureMeasurement.from_vector(marker_features(*args, **kw))
+
+
 def supervisor_diagram():
     cfg = MissionConfig(terrain=True, always_active=["footholds"], servo_timeout=30.0)
     b = DiagramBuilder()
@@ -291,8 +309,10 @@ def supervisor_diagram():
                              marker_features(40.0, 0.05),  # detected, not converged
                              marker_features(60.0, 0.001),  # 0.0028 from s*: converged
                              marker_features(60.0, 0.001)]))
+    typed = b.AddSystem(AsFeatures())
+    b.Connect(feats.get_output_port(), typed.get_input_port())
     for src, name in ((status, "planner_status"), (command, "planner_command"),
-                      (crossed, "terrain_crossed"), (feats, "target_features")):
+                      (crossed, "terrain_crossed"), (typed, "target_features")):
         b.Connect(src.get_output_port(), sup.GetInputPort(name))
     logs = {name: LogVectorOutput(sup.GetOutputPort(name), b, T)
             for name in ("status", "reference_velocity", "vector_field_active", "velocity_active",
@@ -350,10 +370,109 @@ def test_target_detection_needs_the_marker_big_enough():
     assert marker_side_pixels(marker_features(25.0)[:8], CAM.focal) == pytest.approx(25.0)
     context = sup.CreateDefaultContext()
     for side, detected in ((25.0, True), (15.0, False)):
-        sup.GetInputPort("target_features").FixValue(context, marker_features(side))
+        sup.GetInputPort("target_features").FixValue(context, features_value(side))
         assert sup.events(context).target_detected is detected
-    sup.GetInputPort("target_features").FixValue(context, marker_features(25.0, visible=0.0))
+    sup.GetInputPort("target_features").FixValue(context, features_value(25.0, visible=0.0))
     assert not sup.events(context).target_detected
     sup.GetInputPort("planner_status").FixValue(context, [0.0, float("nan"), 0.0])
     with pytest.raises(ValueError, match="planner_status"):
         sup.events(context)
+
+
+# -- the terrain phase's turn, the abort's kept pieces, the end of the run ----------------
+def test_terrain_phase_turns_to_the_stairs_before_it_walks():
+    """Given the trunk's yaw, the terrain reference turns towards terrain_heading at the gain,
+    capped, with no forward speed beyond align_stop, full speed within align_full; without
+    the yaw, terrain_velocity as it is."""
+    cfg = MissionConfig(terrain=True, terrain_velocity=[0.2, 0.0, 0.0], terrain_heading=0.3,
+                        terrain_turn_gain=1.0, terrain_max_turn_rate=0.3,
+                        terrain_align_full=0.05, terrain_align_stop=0.2)
+    logic = MissionLogic(cfg)
+    np.testing.assert_allclose(logic.terrain_reference(None), [0.2, 0.0, 0.0])
+    np.testing.assert_allclose(logic.terrain_reference(-0.9), [0.0, 0.0, 0.3])  # capped
+    np.testing.assert_allclose(logic.terrain_reference(0.2), [0.2 * 0.1 / 0.15, 0.0, 0.1])
+    np.testing.assert_allclose(logic.terrain_reference(0.28), [0.2, 0.0, 0.02], atol=1e-12)
+    # wrapped: a yaw of 2 pi + 0.3 is on the heading
+    np.testing.assert_allclose(logic.terrain_reference(0.3 + 2 * math.pi), [0.2, 0.0, 0.0],
+                               atol=1e-12)
+    # in the loop (arrived, standing): a yaw that follows the commanded rate reaches the
+    # heading, then the robot walks
+    st, yaw = logic.initial_state(), -0.6
+    events = levels(arrived=[(1.0, INF)])
+    vx = []
+    for t in ticks(12.0):
+        st = logic.step(st, t, events(t), (0.0, 0.0, 0.0), yaw)
+        if st.phase == "terrain":
+            yaw += st.reference[2] * T
+            vx.append((st.reference[0], abs(math.remainder(0.3 - yaw, 2 * math.pi))))
+    assert abs(math.remainder(0.3 - yaw, 2 * math.pi)) < 0.01
+    assert all(v <= 1e-12 for v, err in vx if err > 0.2 + 0.05)  # no walking while turned
+    assert vx[-1][0] == pytest.approx(0.2)
+
+
+def test_abort_keeps_the_footholds_on_only_if_they_were():
+    """keep_on_abort: aborted from the terrain phase (footholds on) the footholds stay on
+    with the stand; aborted from the plan phase (footholds off) they stay off."""
+    base = dict(terrain=True, terrain_pieces=["velocity", "footholds"],
+                servo_pieces=["visual", "footholds"], keep_on_abort=["footholds"])
+    logic = MissionLogic(MissionConfig(**base, terrain_timeout=3.0))
+    final = run(logic, levels(arrived=[(1.0, INF)]), 6.0)[-1][1]
+    assert final.phase == "aborted"
+    assert logic.activations(final) == {"vector_field": 0.0, "velocity": 1.0, "footholds": 1.0,
+                                        "visual": 0.0}
+    logic = MissionLogic(MissionConfig(**base, plan_timeout=3.0))
+    final = run(logic, levels(), 6.0)[-1][1]
+    assert final.phase == "aborted"
+    assert logic.activations(final)["footholds"] == 0.0
+
+
+def test_the_supervisor_ends_the_run_after_the_mission():
+    """end_after: the simulation stops end_after s after done (a termination event, the
+    AdvanceTo reason kReachedTerminationCondition); with .inf it runs on."""
+    for end_after, stops in ((2.0, True), (INF, False)):
+        cfg = MissionConfig(end_after=end_after)
+        b = DiagramBuilder()
+        sup = b.AddSystem(MissionSupervisor(cfg, focal=CAM.focal, s_star=S_STAR, period=T))
+        status = b.AddSystem(zoh([0.0, 1.0, 100.0], [[0, 0, 3], [0, 1, 0], [0, 1, 0]]))
+        feats = b.AddSystem(zoh([0.0, 100.0], [marker_features(60.0), marker_features(60.0)]))
+        typed = b.AddSystem(AsFeatures())
+        b.Connect(feats.get_output_port(), typed.get_input_port())
+        b.Connect(status.get_output_port(), sup.GetInputPort("planner_status"))
+        b.Connect(typed.get_output_port(), sup.GetInputPort("target_features"))
+        sim = Simulator(b.Build())
+        result = sim.AdvanceTo(10.0)
+        t = sim.get_context().get_time()
+        mode = sup.GetOutputPort("mode").Eval(sup.GetMyContextFromRoot(sim.get_context()))
+        assert mode.completed
+        if stops:
+            done = next(tr.t for tr in mode.log if tr.phase_to == "done")
+            assert result.reason() == result.ReturnReason.kReachedTerminationCondition
+            assert t == pytest.approx(done + end_after)
+        else:
+            assert t == pytest.approx(10.0)
+
+
+def test_terrain_monitor_needs_both_feet_standing_on_top():
+    from vbdrake.locomotion.systems import SupportPhase
+    from vbdrake.mission.supervisor import TerrainMonitor
+
+    mon = TerrainMonitor(0.24, tolerance=0.02)
+    double, single = SupportPhase("double", None, 0.0, 0.1, 3), SupportPhase("single", "left",
+                                                                             0.1, 0.7, 3)
+    top, low = [4.0, 0.1, 0.24, 0.0], [3.8, -0.1, 0.16, 0.0]
+    assert mon.on_top(top, top, double)
+    assert not mon.on_top(top, low, double)  # one foot still a step below
+    assert not mon.on_top(top, [4.2, -0.1, 0.30, 0.0], single)  # a foot in the air
+    assert mon.on_top(top, [4.2, -0.1, 0.225, 0.0], double)  # within the tolerance
+    context = mon.CreateDefaultContext()
+    mon.GetInputPort("left_foot_pose").FixValue(context, top)
+    mon.GetInputPort("right_foot_pose").FixValue(context, top)
+    mon.GetInputPort("support_phase").FixValue(context, double)
+    sim = Simulator(mon, context)
+    sim.AdvanceTo(0.15)
+    assert mon.get_output_port().Eval(context)[0] == 1.0
+    mon.GetInputPort("right_foot_pose").FixValue(context, low)  # latched
+    sim.AdvanceTo(0.35)
+    assert mon.get_output_port().Eval(context)[0] == 1.0
+    with pytest.raises(ValueError, match="top_height"):
+        TerrainMonitor(0.0)

@@ -565,10 +565,11 @@ def set_nominal_joints(plant, context, model_instance=None, posture: dict | None
 
 
 def set_standing_pose(plant, context, x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
-                      model_instance=None, posture: dict | None = None) -> None:
+                      model_instance=None, posture: dict | None = None, z: float = 0.0) -> None:
     """Put the robot in the nominal posture (or ``posture``: joint name -> angle), soles flat
-    on z = 0, midway between the sole centres at (x, y), facing ``yaw``; all velocities zero."""
-    for name, value in (("x", x), ("y", y), ("yaw", yaw)):
+    on z (0: the floor), midway between the sole centres at (x, y), facing ``yaw``; all
+    velocities zero."""
+    for name, value in (("x", x), ("y", y), ("yaw", yaw), ("z", z)):
         if not math.isfinite(value):
             raise ValueError(f"standing pose {name} must be finite, got {value!r}")
     instance = _instance(plant, model_instance)
@@ -580,7 +581,7 @@ def set_standing_pose(plant, context, x: float = 0.0, y: float = 0.0, yaw: float
     X_PR = plant.GetFrameByName(RIGHT_SOLE, instance).CalcPose(context, pelvis.body_frame())
     # M: midway between the soles, oriented like the left sole (both are flat when standing).
     X_PM = RigidTransform(X_PL.rotation(), 0.5 * (X_PL.translation() + X_PR.translation()))
-    X_WM = RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, 0.0])
+    X_WM = RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, z])
     plant.SetFreeBodyPose(context, pelvis, X_WM @ X_PM.inverse())
 
 

@@ -231,6 +231,7 @@ class WalkingPatternGenerator(LeafSystem):
         self.params.validate()
         self.closed_loop = closed_loop
         self.pieces = tuple(pieces) if pieces is not None else (VelocityPiece(),)
+        self.exclusive = tuple(tuple(g) for g in exclusive)
         self.slot_owners = check_slots(self.pieces, exclusive)
         self.mpc = self._build_mpc()
         self._initial = initial_state(self.params, initial_com_xy, initial_yaw)
@@ -292,13 +293,26 @@ class WalkingPatternGenerator(LeafSystem):
                  *zsets[1:]]
         yaw_terms = default_yaw_terms(p)
         yaw_sets = [YawLimitConstraint()]
+        by = {}  # binding name -> (piece, the binding), of the pieces' own bindings
+
+        def add(out, piece, items):
+            for b in items:
+                prev = by.get(b.name)
+                if prev is not None and self._shared(prev, (piece, b)):
+                    continue  # one binding, used by whichever of them is active
+                by.setdefault(b.name, (piece, b))
+                out.append(b)
+
+        if velocity is not None:
+            for b in vterms:
+                by.setdefault(b.name, (velocity, b))
         for piece in self.pieces:
             if piece is not velocity:
-                terms += piece.position_terms(p)
+                add(terms, piece, piece.position_terms(p))
             if piece is not zmp:
-                csets += piece.constraint_sets(p)
-            yaw_terms += piece.yaw_terms(p)
-            yaw_sets += piece.yaw_constraint_sets(p)
+                add(csets, piece, piece.constraint_sets(p))
+            add(yaw_terms, piece, piece.yaw_terms(p))
+            add(yaw_sets, piece, piece.yaw_constraint_sets(p))
         self._piece_bindings = {}
         for piece in self.pieces:  # what to switch off with each piece
             own = (piece.position_terms(p) + piece.constraint_sets(p) + piece.yaw_terms(p)
@@ -306,6 +320,15 @@ class WalkingPatternGenerator(LeafSystem):
             self._piece_bindings[piece.name] = frozenset(b.name for b in own)
         return HerdtMpc(p, terms, csets, yaw_terms, yaw_sets,
                         relax_soft=any(piece.relax_soft for piece in self.pieces))
+
+    def _shared(self, first, second) -> bool:
+        """Two pieces' bindings of one name are one binding when the pieces are exclusive
+        (never active together) and the bindings alike (same type and settings: a velocity
+        term each, the VelocityPiece's and the servo's damping); otherwise both are kept (and
+        the QP refuses two of one name)."""
+        (pa, a), (pb, b) = first, second
+        apart = any({pa.name, pb.name} <= set(g) for g in self.exclusive)
+        return apart and type(a) is type(b) and vars(a) == vars(b)
 
     # -- ports ---------------------------------------------------------------------------
     def get_reference_velocity_input_port(self):
@@ -357,12 +380,13 @@ class WalkingPatternGenerator(LeafSystem):
             if self.closed_loop:
                 measured = (com[0:2], com[3:5])  # position and velocity; acceleration from the ZMP
         inputs = TickInputs(t, self.generator_state(context), ref, com)
-        contributions, inactive = {}, set()
+        contributions, inactive, active = {}, set(), set()
         for piece in self.pieces:
             if not self.is_active(context, piece):
                 st.active_since[piece.name] = None
                 inactive |= self._piece_bindings[piece.name]
                 continue
+            active |= self._piece_bindings[piece.name]  # a shared binding stays on
             if st.active_since.get(piece.name) is None:
                 st.active_since[piece.name] = t
             c = piece.tick(self, context, inputs, st.memory.get(piece.name),
@@ -371,7 +395,7 @@ class WalkingPatternGenerator(LeafSystem):
             contributions[piece.name] = c
         kw = merge(contributions, self.slot_owners, self.params.horizon)
         st.last_weights = dict(kw["weights"])
-        mpc_tick(st, self.mpc, t, ref, measured, inactive=frozenset(inactive), **kw)
+        mpc_tick(st, self.mpc, t, ref, measured, inactive=frozenset(inactive - active), **kw)
         state.get_mutable_abstract_state(self._state_index).set_value(st)
 
     # -- outputs -------------------------------------------------------------------------

@@ -23,9 +23,14 @@ The math, no Drake:
   Mahalanobis gate on the innovation: an outlier is rejected, ``reset_after`` of them in a
   row restart the filter from the measurement (the robot really is elsewhere).
 
-:class:`LandmarkLocalizer` is the LeafSystem: the ``features`` of
-:class:`~vbdrake.servo.features.FeatureEstimator` in, the filtered pose and its ``valid`` flag
-out, the filter's state in the Context.
+- :func:`robot_pose_from_markers`: the same from every marker of the landmark in the image
+  (a pillar's faces, each with its own id and known pose): each face's PnP solutions start
+  the Gauss-Newton on all the corners seen together (two faces at once are eight corners
+  off one plane, which pins the yaw that one marker seen from afar leaves loose).
+
+:class:`LandmarkLocalizer` is the LeafSystem: the landmark's ``markers`` (a
+:class:`~vbdrake.servo.features.MarkerDetections`, the FeatureEstimator's) in, the filtered
+pose and its ``valid`` flag out, the filter's state in the Context.
 """
 
 from __future__ import annotations
@@ -39,8 +44,9 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from vbdrake.geometry import rot2, rot_z
+from vbdrake.mission.config import LocalizerConfig  # noqa: F401 (its config, re-exported)
 from vbdrake.parameters import CameraParameters
-from vbdrake.servo.features import PosterConfig
+from vbdrake.servo.features import MarkerDetections, PosterConfig
 from vbdrake.servo.model import (
     camera_pose,
     interaction_matrix,
@@ -213,54 +219,67 @@ def robot_pose_from_marker(s, marker_size: float, poster: PosterConfig, cam: Cam
             best = (pose, J, r)
     if best is None:
         return None
-    pose, J, r = best
+    return _marker_pose(*best, cam, pixel_sigma, float(tilt), float(z - com_height), pnp)
+
+
+def _marker_pose(pose, J, r, cam, pixel_sigma, tilt, height_error, pnp) -> MarkerPose:
+    """The MarkerPose of a fit (pose, J, r): its covariance for ``pixel_sigma`` px of corner
+    noise and RMS residual, with the PnP check's tilt, height error and pose."""
     sigma = pixel_sigma / cam.focal
     cov = sigma ** 2 * np.linalg.pinv(J.T @ J)
     return MarkerPose(tuple(float(v) for v in pose), tuple(map(tuple, cov.tolist())),
                       float(math.sqrt(np.mean(r ** 2)) * cam.focal), float(tilt),
-                      float(z - com_height), tuple(float(v) for v in pnp))
+                      float(height_error), tuple(float(v) for v in pnp))
+
+
+def _side_px(s, focal: float) -> float:
+    s = np.asarray(s, float).reshape(4, 2)
+    return float(np.mean(np.linalg.norm(s - np.roll(s, -1, axis=0), axis=1)) * focal)
+
+
+def robot_pose_from_markers(seen: dict, faces: dict, cam: CameraParameters, com_height: float,
+                            *, refine: bool = True, pixel_sigma: float = 0.5
+                            ) -> MarkerPose | None:
+    """The robot's (x, y, yaw) from every landmark marker in the image: ``seen`` maps a
+    marker id to its corners s (4, 2) (normalized, the detector's order), ``faces`` a marker
+    id to its poster (:class:`~vbdrake.servo.features.PosterConfig`: where that face is; ids
+    not among ``faces`` are ignored). One marker: :func:`robot_pose_from_marker`. Several:
+    each one's PnP solutions (the planar model's pose read off them) start a Gauss-Newton on
+    all the corners together, the best fit is kept (``refine``; without it, the largest
+    marker's pose alone); ``tilt``, ``height_error`` and ``pnp_pose`` are the largest
+    marker's PnP check. None when no known marker is seen or no fit keeps the corners in
+    front of the camera."""
+    known = [(faces[i], np.asarray(c, float).reshape(4, 2)) for i, c in sorted(seen.items())
+             if i in faces]
+    if not known:
+        return None
+    for _, c in known:
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"robot_pose_from_markers: corners are not finite: {c.tolist()}")
+    known.sort(key=lambda pc: -_side_px(pc[1], cam.focal))  # the largest first
+    poster0, s0 = known[0]
+    single = robot_pose_from_marker(s0, poster0.marker_size, poster0, cam, com_height,
+                                    refine=refine, pixel_sigma=pixel_sigma)
+    if len(known) == 1 or not refine or single is None:
+        return single
+    s_all = np.vstack([c for _, c in known])
+    p_all = np.vstack([marker_corners_W(p) for p, _ in known])
+    best = None
+    for poster, c in known:
+        for R_WC, p_WC in camera_poses_from_marker(c, poster.marker_size, poster):
+            start, _, _ = planar_pose_from_camera(R_WC, p_WC, cam)
+            fit = refine_planar_pose(s_all, p_all, start, cam, com_height)
+            if fit is not None and (best is None or fit[2] @ fit[2] < best[2] @ best[2]):
+                best = fit
+    if best is None:
+        return single
+    return _marker_pose(*best, cam, pixel_sigma, single.tilt, single.height_error,
+                        single.pnp_pose)
 
 
 # ----------------------------------------------------------------------------------------
 # Over frames: the filter
 # ----------------------------------------------------------------------------------------
-@dc.dataclass
-class LocalizerConfig:
-    """The landmark localizer's measurement model and filter.
-
-    ``process_noise`` (m/sqrt(s), m/sqrt(s), rad/sqrt(s)): the random walk of the constant-
-    position model, which is how the filter lets the robot walk (0.1 m/sqrt(s): 3 cm in a
-    0.1 s period against the 2 cm a 0.2 m/s walk covers). ``measurement_floor`` (m, m, rad):
-    standard deviations added to each measurement's (the model errors the corner noise does
-    not cover: a poster misplaced, the camera's mount). ``gate``: an innovation whose
-    Mahalanobis distance exceeds it is an outlier (4: p = 0.1 % for three degrees of
-    freedom); ``reset_after`` outliers in a row restart the filter from the measurement.
-    ``max_age`` (s): without an accepted measurement for longer, the estimate is not valid.
-    ``max_residual_px``: a detection whose planar model leaves a larger RMS reprojection error
-    is refused before the filter (a misdetection, a corner order the model cannot explain)."""
-
-    refine: bool = True
-    pixel_sigma: float = 0.5  # px
-    measurement_floor: list[float] = dc.field(default_factory=lambda: [0.01, 0.01, 0.01])
-    process_noise: list[float] = dc.field(default_factory=lambda: [0.1, 0.1, 0.1])
-    gate: float = 4.0
-    reset_after: int = 5
-    max_age: float = 1.0
-    max_residual_px: float = 3.0
-
-    def validate(self) -> None:
-        for name in ("pixel_sigma", "gate", "max_age", "max_residual_px"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"localizer.{name} must be a positive number, got {v!r}")
-        for name in ("measurement_floor", "process_noise"):
-            v = getattr(self, name)
-            if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
-                raise ValueError(f"localizer.{name} must be 3 numbers >= 0, got {v!r}")
-        if self.reset_after < 1:
-            raise ValueError(f"localizer.reset_after must be >= 1, got {self.reset_after!r}")
-
-
 @dc.dataclass(frozen=True)
 class FilterState:
     """The filter's estimate: ``mean`` (x, y, yaw), ``covariance`` (3, 3) (tuples: a value,
@@ -378,22 +397,23 @@ class LocalizerState:
 
 
 class LandmarkLocalizer(LeafSystem):
-    """The robot's pose relative to the landmark, from the marker's corners in the image.
+    """The robot's pose relative to the landmark, from its markers in the image.
 
     .. pydrake_system::
 
         name: LandmarkLocalizer
         input_ports:
-        - features
+        - markers
         - velocity (optional)
         output_ports:
         - pose
         - valid
         - estimate
 
-    - ``features`` (13): :class:`~vbdrake.servo.features.FeatureEstimator`'s: the corners'
-      normalized coordinates s (8), their depths Z (4, unused: PnP here sees the corners
-      only), visible (1).
+    - ``markers``: a :class:`~vbdrake.servo.features.MarkerDetections` (the
+      FeatureEstimator's with ``landmark_ids``, presented in the model camera by the
+      FeatureStabilizer on the humanoid): the corners' normalized coordinates of each marker
+      of the landmark found in the image.
     - ``velocity`` (3, optional): the robot's world velocity (vx, vy, yaw rate), which moves
       the estimate between images; unconnected, the filter is constant-position.
     - ``pose`` (3): the filtered (x, y, yaw) of the CoM and trunk in the world.
@@ -402,28 +422,35 @@ class LandmarkLocalizer(LeafSystem):
     - ``estimate``: a :class:`PoseEstimate` (the pose, its covariance, the counts, the last
       image's pose).
 
-    Every ``period`` (at ``offset``) the estimate is predicted to the time and, when the
-    marker is visible, updated with :func:`robot_pose_from_marker` of the corners (``cam``: the
+    ``faces``: the landmark's posters (one :class:`~vbdrake.servo.features.PosterConfig`, or
+    a list: a pillar's faces, each with its own ``marker_id``). Every ``period`` (at
+    ``offset``) the estimate is predicted to the time and, when a marker of the landmark is
+    visible, updated with :func:`robot_pose_from_markers` of the markers seen (``cam``: the
     camera that took the image, its mount relative to the CoM: the humanoid's left camera is
     ``mount_y = baseline / 2`` off the model's midpoint; ``com_height`` the CoM's over the
     ground). Outputs depend on the state only. The filter's state is the system's abstract
     state (:class:`LocalizerState`).
     """
 
-    def __init__(self, poster: PosterConfig, cam: CameraParameters, com_height: float,
+    def __init__(self, faces, cam: CameraParameters, com_height: float,
                  config: LocalizerConfig | None = None, *, period: float = 0.1,
-                 offset: float = 0.0, marker_size: float | None = None):
+                 offset: float = 0.0):
         super().__init__()
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"LandmarkLocalizer: period must be positive, got {period!r}")
         if not (math.isfinite(com_height) and com_height > 0):
             raise ValueError(f"LandmarkLocalizer: com_height must be positive, got {com_height!r}")
-        self.poster, self.cam, self.com_height = poster, cam, float(com_height)
-        self.marker_size = poster.marker_size if marker_size is None else float(marker_size)
+        faces = [faces] if isinstance(faces, PosterConfig) else list(faces)
+        ids = [int(f.marker_id) for f in faces]
+        if not faces or len(set(ids)) != len(ids):
+            raise ValueError(f"LandmarkLocalizer: faces need distinct marker ids, got {ids}")
+        self.faces = {int(f.marker_id): f for f in faces}
+        self.cam, self.com_height = cam, float(com_height)
         self.filter = PoseFilter(config)
         self.config = self.filter.config
         self.period, self.offset = float(period), float(offset)
-        self._features = self.DeclareVectorInputPort("features", 13)
+        self._markers = self.DeclareAbstractInputPort(
+            "markers", Value[object](MarkerDetections.none(ids)))
         self._velocity = self.DeclareVectorInputPort("velocity", 3)
         self._state = self.DeclareAbstractState(Value(LocalizerState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, self.offset, self._update)
@@ -436,15 +463,17 @@ class LandmarkLocalizer(LeafSystem):
     def localizer_state(self, context) -> LocalizerState:
         return context.get_abstract_state(self._state).get_value()
 
-    def measure(self, features) -> MarkerPose | None:
-        """The pose from one ``features`` vector (None: not visible, no PnP pose, or a
-        residual above ``max_residual_px``)."""
-        f = np.asarray(features, float)
-        if f[12] <= 0.5:
-            return None
-        m = robot_pose_from_marker(f[:8].reshape(4, 2), self.marker_size, self.poster, self.cam,
-                                   self.com_height, refine=self.config.refine,
-                                   pixel_sigma=self.config.pixel_sigma)
+    def measure(self, markers: MarkerDetections) -> MarkerPose | None:
+        """The pose from one image's ``markers`` (None: none of the landmark's visible, no
+        PnP pose, or a residual above ``max_residual_px``)."""
+        seen = markers.seen
+        for i, c in seen.items():
+            if not np.all(np.isfinite(c)):
+                raise ValueError(f"LandmarkLocalizer: markers are not finite: marker {i} "
+                                 f"{np.asarray(c).tolist()}")
+        m = robot_pose_from_markers(seen, self.faces, self.cam, self.com_height,
+                                    refine=self.config.refine,
+                                    pixel_sigma=self.config.pixel_sigma)
         if m is None or m.residual_px > self.config.max_residual_px:
             return None
         return m
@@ -457,11 +486,8 @@ class LandmarkLocalizer(LeafSystem):
             velocity = np.asarray(self._velocity.Eval(context), float)
             if not np.all(np.isfinite(velocity)):
                 raise ValueError(f"LandmarkLocalizer: velocity is not finite: {velocity}")
-        f = np.asarray(self._features.Eval(context), float)
-        if not np.all(np.isfinite(f)):
-            raise ValueError(f"LandmarkLocalizer: features are not finite: {f}")
         st = self.filter.predict(old.filter, t - old.t if math.isfinite(old.t) else 0.0, velocity)
-        m = self.measure(f)
+        m = self.measure(self._markers.Eval(context))
         if m is not None:
             st, _ = self.filter.update(st, t, m)
         state.get_mutable_abstract_state(self._state).set_value(LocalizerState(st, t, m))

@@ -31,9 +31,18 @@ The rules (:class:`MissionLogic`, no Drake):
   start.
 - Timeouts (``plan_timeout`` ...): a phase, holding included, that lasts longer ends in
   ``aborted``: the mission is not completed, every task piece is off but ``stand_piece`` (the
-  velocity piece), whose reference ramps to zero: the robot stops in double support.
+  velocity piece), whose reference ramps to zero: the robot stops in double support; the
+  pieces of ``keep_on_abort`` stay on if the phase it aborted from had them on (the
+  footholds, which own the landing heights: switched off on a stair, the last steps would
+  aim at z = 0).
 - ``done`` keeps the servo's pieces on (the servo stands and holds its pose) with a zero
   reference: completing the mission changes nothing the robot does.
+
+The terrain phase walks ``terrain_velocity``; given the trunk's yaw (``step``'s ``yaw``, the
+system's ``trunk_yaw`` input), it first turns to ``terrain_heading`` (the direction of the
+stairs): the yaw rate ``terrain_turn_gain`` times the heading error (at most
+``terrain_max_turn_rate``), the forward speed scaled from 1 to 0 as the error grows from
+``terrain_align_full`` to ``terrain_align_stop``.
 
 What the supervisor guarantees about smoothness: the activations change only at its ticks
 and at most once per tick; the reference velocity it outputs (the planner's command in the
@@ -58,93 +67,16 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from vbdrake.mission.config import MissionConfig  # noqa: F401 (its config, re-exported)
+from vbdrake.servo.features import FeatureMeasurement
 
 PHASES = ("plan", "terrain", "servo", "done", "aborted")
 EVENTS = ("arrived", "target_detected", "terrain_crossed", "servo_converged")
 EXIT_EVENT = {"plan": "arrived", "terrain": "terrain_crossed", "servo": "servo_converged"}
 PERCEPTION_EVENTS = ("target_detected", "servo_converged")
 TERMINAL = ("done", "aborted")
-
-
-@dc.dataclass
-class MissionConfig:
-    """The mission's phases, the pieces each switches on, timeouts and ramps.
-
-    ``terrain``: the terrain phase is part of the mission (walk ``terrain_velocity``, robot
-    frame (vx, vy, yaw rate), until ``terrain_crossed``). ``*_timeout`` (s, ``.inf``: none):
-    the longest a phase may last. ``max_acceleration`` (m/s^2) and ``max_yaw_acceleration``
-    (rad/s^2): the reference velocity's ramp. ``min_target_pixels``: the target marker's mean
-    side (px) for a detection; ``confirm_ticks``: consecutive ticks a perception event must
-    be seen; ``converged_error``: the feature error (normalized) below which the servo has
-    converged (the servo piece's own threshold).
-
-    The pieces (the generator's piece names): ``plan_pieces``, ``terrain_pieces``,
-    ``servo_pieces`` (also on in ``done``), ``stand_piece`` (alone on in ``aborted``, at zero
-    reference) and ``always_active`` (never switched off: constraint pieces such as the
-    footholds, which own the landing heights: switched off on a stair, the next landing would
-    aim at z = 0)."""
-
-    terrain: bool = False
-    terrain_velocity: list[float] = dc.field(default_factory=lambda: [0.15, 0.0, 0.0])
-    plan_timeout: float = math.inf
-    terrain_timeout: float = math.inf
-    servo_timeout: float = math.inf
-    max_acceleration: float = 0.15  # m/s^2, as the planner's reference
-    max_yaw_acceleration: float = 0.5  # rad/s^2
-    min_target_pixels: float = 20.0  # px
-    confirm_ticks: int = 2
-    converged_error: float = 0.02
-    plan_pieces: list[str] = dc.field(default_factory=lambda: ["vector_field"])
-    terrain_pieces: list[str] = dc.field(default_factory=lambda: ["velocity"])
-    servo_pieces: list[str] = dc.field(default_factory=lambda: ["visual"])
-    stand_piece: str = "velocity"
-    always_active: list[str] = dc.field(default_factory=list)
-
-    def validate(self) -> None:
-        v = self.terrain_velocity
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise ValueError(f"mission.terrain_velocity must be 3 finite numbers, got {v!r}")
-        for name in ("plan_timeout", "terrain_timeout", "servo_timeout"):
-            x = getattr(self, name)
-            if not (x > 0):  # .inf allowed
-                raise ValueError(f"mission.{name} must be a positive number (.inf: none), "
-                                 f"got {x!r}")
-        for name in ("max_acceleration", "max_yaw_acceleration", "converged_error"):
-            x = getattr(self, name)
-            if not (math.isfinite(x) and x > 0):
-                raise ValueError(f"mission.{name} must be a positive number, got {x!r}")
-        if not (math.isfinite(self.min_target_pixels) and self.min_target_pixels >= 0):
-            raise ValueError(f"mission.min_target_pixels must be a number >= 0, got "
-                             f"{self.min_target_pixels!r}")
-        if self.confirm_ticks < 1:
-            raise ValueError(f"mission.confirm_ticks must be >= 1, got {self.confirm_ticks!r}")
-        if not self.stand_piece:
-            raise ValueError("mission.stand_piece must name the velocity piece")
-        for phase in ("plan", "terrain", "servo"):
-            if not self.phase_pieces(phase) and (phase != "terrain" or self.terrain):
-                raise ValueError(f"mission.{phase}_pieces is empty: the {phase} phase would "
-                                 f"walk on nothing")
-
-    def timeout(self, phase: str) -> float:
-        return getattr(self, f"{phase}_timeout", math.inf)
-
-    def phase_pieces(self, phase: str) -> tuple:
-        """The pieces a phase switches on (besides ``always_active``)."""
-        if phase == "aborted":
-            return (self.stand_piece,)
-        return tuple({"plan": self.plan_pieces, "terrain": self.terrain_pieces,
-                      "servo": self.servo_pieces, "done": self.servo_pieces}[phase])
-
-    def piece_names(self) -> tuple:
-        """Every piece the supervisor switches, in order of first mention."""
-        names = [*self.plan_pieces, *(self.terrain_pieces if self.terrain else ()),
-                 *self.servo_pieces, self.stand_piece, *self.always_active]
-        return tuple(dict.fromkeys(names))
-
-    def phases(self) -> tuple:
-        """The mission's phases in order (without ``aborted``)."""
-        return ("plan", "terrain", "servo", "done") if self.terrain else ("plan", "servo", "done")
 
 
 @dc.dataclass(frozen=True)
@@ -234,10 +166,11 @@ class MissionLogic:
         order = self.config.phases()
         return order[order.index(phase) + 1]
 
-    def step(self, st: MissionState, t: float, events: Events, planner_command=(0.0, 0.0, 0.0)
-             ) -> MissionState:
-        """The state after the tick at time ``t`` with the events sampled then and the
-        planner's command (the plan phase's reference)."""
+    def step(self, st: MissionState, t: float, events: Events, planner_command=(0.0, 0.0, 0.0),
+             yaw: float | None = None) -> MissionState:
+        """The state after the tick at time ``t`` with the events sampled then, the
+        planner's command (the plan phase's reference) and the trunk's ``yaw`` (None: the
+        terrain phase walks ``terrain_velocity`` as it is)."""
         cfg = self.config
         # the events: streaks, then latched once confirmed
         streak = dict(st.streak)
@@ -270,7 +203,7 @@ class MissionLogic:
         if phase == "plan" and not holding:
             target = np.asarray(planner_command, float)
         elif phase == "terrain" and not holding:
-            target = np.asarray(cfg.terrain_velocity, float)
+            target = self.terrain_reference(yaw)
         else:
             target = np.zeros(3)
         ref = slew(st.reference, target, cfg.max_acceleration * self.period,
@@ -278,10 +211,31 @@ class MissionLogic:
         return MissionState(phase, since, holding, tuple(seen.items()), tuple(streak.items()),
                             tuple(float(v) for v in ref), log)
 
+    def terrain_reference(self, yaw: float | None) -> np.ndarray:
+        """The terrain phase's reference velocity: ``terrain_velocity``, turning first to
+        ``terrain_heading`` when the trunk's ``yaw`` is given (module doc)."""
+        cfg = self.config
+        v = np.asarray(cfg.terrain_velocity, float).copy()
+        if yaw is None:
+            return v
+        err = math.remainder(cfg.terrain_heading - float(yaw), 2 * math.pi)
+        scale = min(1.0, max(0.0, (cfg.terrain_align_stop - abs(err))
+                             / (cfg.terrain_align_stop - cfg.terrain_align_full)))
+        v[:2] *= scale
+        v[2] += min(cfg.terrain_max_turn_rate, max(-cfg.terrain_max_turn_rate,
+                                                   cfg.terrain_turn_gain * err))
+        return v
+
     def active(self, st: MissionState) -> tuple:
-        """The pieces on in the state's phase (with ``always_active``)."""
-        return tuple(dict.fromkeys([*self.config.phase_pieces(st.phase),
-                                    *self.config.always_active]))
+        """The pieces on in the state's phase (with ``always_active``; aborted, with those of
+        ``keep_on_abort`` the phase it aborted from had on)."""
+        cfg = self.config
+        kept = []
+        if st.phase == "aborted" and cfg.keep_on_abort:
+            was = st.log[-1].phase_from if st.log else ""
+            on = cfg.phase_pieces(was) if was in PHASES else ()
+            kept = [p for p in cfg.keep_on_abort if p in on]
+        return tuple(dict.fromkeys([*cfg.phase_pieces(st.phase), *cfg.always_active, *kept]))
 
     def activations(self, st: MissionState) -> dict:
         """piece name -> 1.0 (on) / 0.0 (off), for the generator's ``<piece>_active`` ports."""
@@ -343,6 +297,7 @@ class MissionSupervisor(LeafSystem):
         - planner_command
         - target_features
         - terrain_crossed
+        - trunk_yaw
         output_ports:
         - mode
         - reference_velocity
@@ -355,12 +310,14 @@ class MissionSupervisor(LeafSystem):
       [sub-goal, arrived, mode]: ``arrived`` while status[1] > 0.5.
     - ``planner_command`` (3): the planner's ``command``, the reference velocity of the plan
       phase.
-    - ``target_features`` (13): the servo's :class:`~vbdrake.servo.features.FeatureEstimator`
-      ``features`` (s 8, Z 4, visible): ``target_detected`` while visible with the marker's
-      mean side at least ``min_target_pixels`` (:func:`marker_side_pixels` at ``focal``);
-      ``servo_converged`` while visible with ||s - s_star|| < ``converged_error`` (never
-      without ``s_star``).
+    - ``target_features``: the servo's :class:`~vbdrake.servo.features.FeatureMeasurement`
+      (the FeatureEstimator's ``features``): ``target_detected`` while visible with the
+      marker's mean side at least ``min_target_pixels`` (:func:`marker_side_pixels` at
+      ``focal``); ``servo_converged`` while visible with ||s - s_star|| < ``converged_error``
+      (never without ``s_star``).
     - ``terrain_crossed`` (1): > 0.5 once the terrain is crossed.
+    - ``trunk_yaw`` (3): the generator's trunk yaw (yaw, rate, acceleration): the terrain
+      phase turns to ``terrain_heading`` first (unconnected: it walks ``terrain_velocity``).
 
     Outputs, from the state only (no direct feedthrough: the supervisor may sit in a loop):
 
@@ -377,6 +334,10 @@ class MissionSupervisor(LeafSystem):
     after the planner's update and before the generator's (the planner at ``T -
     control_period``, the generator at multiples of T: ``offset = T - control_period / 2``);
     at the generator's own times it reads the command a tick late.
+
+    ``end_after`` (config) finite: the update ``end_after`` s after the mission is done or
+    aborted ends the simulation (``EventStatus.ReachedTermination``: ``Simulator.AdvanceTo``
+    returns early, the run writes its files as at the end of its duration).
     """
 
     def __init__(self, config: MissionConfig | None = None, *, focal: float,
@@ -391,8 +352,10 @@ class MissionSupervisor(LeafSystem):
         self.period, self.offset = float(period), float(offset)
         self._status_in = self.DeclareVectorInputPort("planner_status", 3)
         self._command_in = self.DeclareVectorInputPort("planner_command", 3)
-        self._features_in = self.DeclareVectorInputPort("target_features", 13)
+        self._features_in = self.DeclareAbstractInputPort(
+            "target_features", Value[object](FeatureMeasurement.lost()))
         self._terrain_in = self.DeclareVectorInputPort("terrain_crossed", 1)
+        self._yaw_in = self.DeclareVectorInputPort("trunk_yaw", 3)
         self._state = self.DeclareAbstractState(Value(self.logic.initial_state()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, self.offset, self._update)
         deps = {self.abstract_state_ticket(self._state)}
@@ -429,21 +392,31 @@ class MissionSupervisor(LeafSystem):
     def events(self, context) -> Events:
         """The events as the inputs show them now."""
         status = self._input(self._status_in, context, np.zeros(3))
-        f = self._input(self._features_in, context, np.zeros(13))
+        f = (self._features_in.Eval(context) if self._features_in.HasValue(context)
+             else FeatureMeasurement.lost())
+        s = f.s.reshape(-1)
+        if f.visible and not np.all(np.isfinite(s)):
+            raise ValueError(f"MissionSupervisor: target_features are not finite: {s}")
         crossed = self._input(self._terrain_in, context, np.zeros(1))
-        visible = bool(f[12] > 0.5)
-        detected = (visible and marker_side_pixels(f[:8], self.focal)
+        visible = bool(f.visible)
+        detected = (visible and marker_side_pixels(s, self.focal)
                     >= self.config.min_target_pixels)
         converged = (visible and self.s_star is not None
-                     and float(np.linalg.norm(f[:8] - self.s_star)) < self.config.converged_error)
+                     and float(np.linalg.norm(s - self.s_star)) < self.config.converged_error)
         return Events(arrived=bool(status[1] > 0.5), target_detected=detected,
                       terrain_crossed=bool(crossed[0] > 0.5), servo_converged=converged)
 
     def _update(self, context, state):
         command = self._input(self._command_in, context, np.zeros(3))
-        new = self.logic.step(self.mission_state(context), context.get_time(),
-                              self.events(context), command)
+        yaw = (float(self._input(self._yaw_in, context, np.zeros(3))[0])
+               if self._yaw_in.HasValue(context) else None)
+        t = context.get_time()
+        new = self.logic.step(self.mission_state(context), t, self.events(context), command, yaw)
         state.get_mutable_abstract_state(self._state).set_value(new)
+        if new.phase in TERMINAL and t - new.since >= self.config.end_after - 1e-9:
+            return EventStatus.ReachedTermination(
+                self, f"mission {new.phase} {self.config.end_after:g} s ago")
+        return EventStatus.Succeeded()
 
     # -- outputs ---------------------------------------------------------------------------
     def _calc_mode(self, context, out):
@@ -456,3 +429,49 @@ class MissionSupervisor(LeafSystem):
         st = self.mission_state(context)
         out.SetFromVector([float(PHASES.index(st.phase)), float(st.phase == "done"),
                            float(st.phase == "aborted")])
+
+
+class TerrainMonitor(LeafSystem):
+    """The terrain phase's end from the robot's own footsteps: ``crossed`` (latched) once both
+    feet stand (the generator's double support) at least ``top_height - tolerance`` high,
+    the heights the footholds gave their landings from the reconstructed map (the stairs'
+    top, ``count * rise``, is the layout's).
+
+    .. pydrake_system::
+
+        name: TerrainMonitor
+        input_ports: [left_foot_pose, right_foot_pose, support_phase]
+        output_ports: [crossed]
+
+    ``left_foot_pose``, ``right_foot_pose`` (4): the generator's (x, y, z, yaw);
+    ``support_phase``: its :class:`~vbdrake.locomotion.systems.SupportPhase`. ``crossed`` (1):
+    1 from the first update that saw it, from the state (no feedthrough).
+    """
+
+    def __init__(self, top_height: float, tolerance: float = 0.02, period: float = 0.1,
+                 offset: float = 0.0):
+        super().__init__()
+        from vbdrake.locomotion.systems import SupportPhase
+
+        if not (math.isfinite(top_height) and top_height > 0):
+            raise ValueError(f"TerrainMonitor: top_height must be positive, got {top_height!r}")
+        self.top_height, self.tolerance = float(top_height), float(tolerance)
+        self._left = self.DeclareVectorInputPort("left_foot_pose", 4)
+        self._right = self.DeclareVectorInputPort("right_foot_pose", 4)
+        self._phase = self.DeclareAbstractInputPort("support_phase",
+                                                    Value[object](SupportPhase.standing()))
+        self._crossed = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+        self.DeclareStateOutputPort("crossed", self._crossed)
+
+    def on_top(self, left, right, phase) -> bool:
+        """Both feet on the ground at the top's height."""
+        z = min(float(left[2]), float(right[2]))
+        return phase.phase == "double" and z >= self.top_height - self.tolerance
+
+    def _update(self, context, discrete_state):
+        if context.get_discrete_state(self._crossed).get_value()[0] > 0.5:
+            return
+        if self.on_top(self._left.Eval(context), self._right.Eval(context),
+                       self._phase.Eval(context)):
+            discrete_state.get_mutable_vector(self._crossed).SetFromVector([1.0])

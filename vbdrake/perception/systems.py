@@ -185,6 +185,11 @@ class TsdfEstimator(LeafSystem):
         self.DeclareAbstractOutputPort("heightmap", lambda: Value[object](None),
                                        self._calc_heightmap, prerequisites_of_calc=ticket)
 
+    @property
+    def config(self) -> ReconstructionConfig:
+        """The reconstruction's configuration (the stereo head's and the TSDF's)."""
+        return self._cfg
+
     def _new_pipeline(self):
         from vbdrake.perception.tsdf import KinectFusion, TsdfVolume
 

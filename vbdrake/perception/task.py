@@ -23,6 +23,16 @@ from vbdrake.scenario.build import Component
 
 
 class StereoPerception(Component):
+    """``bounds`` ((lower, upper) corners in world): the TSDF's box (default, on the humanoid:
+    :func:`~vbdrake.terrain.experiment.map_bounds`, a walk along +x); ``base_offset`` (s):
+    the frames' time within their period (default 0, a mission puts them just before its
+    planner's update)."""
+
+    def __init__(self, config, scenario, bounds=None, base_offset: float = 0.0):
+        super().__init__(config, scenario)
+        self.bounds = bounds
+        self.base_offset = float(base_offset)
+
     @property
     def camera(self):
         """The robot's camera model (:class:`~vbdrake.parameters.CameraParameters`)."""
@@ -51,11 +61,12 @@ class StereoPerception(Component):
     def timing(self, asm) -> tuple[float, float]:
         """(offset of the stereo frames, offset of their fusion) within a step: the images,
         the ground truth and the fusion all see one robot state."""
+        b = self.base_offset
         if asm.humanoid:  # between two plant steps
             offset = 0.4 * self.scenario.robot.plant_time_step
-            return offset, 1.5 * offset
+            return b + offset, b + 1.5 * offset
         dt = self.scenario.control_period  # the cart-table's step
-        return 0.4 * dt, 0.6 * dt
+        return b + 0.4 * dt, b + 0.6 * dt
 
     def add(self, asm):
         from vbdrake.perception.systems import FrameRecorder, StereoDepth, TsdfEstimator
@@ -76,7 +87,7 @@ class StereoPerception(Component):
             ctx0 = plant.CreateDefaultContext()
             plant.SetPositions(ctx0, asm.station.q0)
             X_WC0 = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(ctx0).GetAsMatrix4()
-            bounds = map_bounds(sc, cfg)
+            bounds = map_bounds(sc, cfg) if self.bounds is None else self.bounds
         else:
             from vbdrake.perception.experiment import initial_camera_pose, volume_bounds
 
@@ -120,17 +131,21 @@ class StereoPerception(Component):
 class FootholdConstraint(Component):
     def pieces(self, asm):
         from vbdrake.scenario.schema import StereoTsdf
+
+        if self.scenario.find(StereoTsdf) is None:
+            raise ValueError(f"scenario {self.scenario.name!r}: the !Footholds constraint needs "
+                             f"a height map: add !StereoTsdf perception")
+        return [self.piece()]
+
+    def piece(self):
+        """The FootholdPiece (its map: the ``heightmap`` that :meth:`add` connects)."""
         from vbdrake.terrain.experiment import start_polygon
         from vbdrake.terrain.systems import FootholdPiece
 
         cfg = self.config
-        if self.scenario.find(StereoTsdf) is None:
-            raise ValueError(f"scenario {self.scenario.name!r}: the !Footholds constraint needs "
-                             f"a height map: add !StereoTsdf perception")
-        params = self.scenario.walking
-        return [FootholdPiece(params, cfg, known_ground=[(start_polygon(self.scenario,
-                                                                        cfg.known_start), 0.0)],
-                              height_bias=cfg.map_height_bias)]
+        return FootholdPiece(self.scenario.walking, cfg,
+                             known_ground=[(start_polygon(self.scenario, cfg.known_start), 0.0)],
+                             height_bias=cfg.map_height_bias)
 
     def add(self, asm):
         asm.builder.Connect(asm.systems["heightmap"], asm.generator.GetInputPort("height_map"))

@@ -57,6 +57,10 @@ class PlannerConfig:
     max_heading_rate: float = 0.1  # rad/s the field's heading may turn at the speed chosen
     turn_gain: float = 1.0  # 1/s: the yaw-rate command turns the trunk towards theta*...
     max_turn_rate: float = 0.4  # rad/s ... at most this fast (plus the field's own rate)
+    # rad/s: > 0, while the localization estimate is not valid (localization="estimate": the
+    # landmark lost) the robot stops and turns in place towards the landmark where the
+    # estimate, moved by the odometry, places it, at most this fast (0: it stops, no turn)
+    lost_turn_rate: float = 0.0
     # m: a switch against the synthesis' order (forward, lateral, backward) waits this far
     # past the discontinuity (the CoM sways a few cm across the rotation locus)
     mode_hysteresis: float = 0.2
@@ -111,7 +115,7 @@ class PlannerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"planner.{name} must be a positive number, got {v!r}")
-        nonneg = ("landmark_clearance", "braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
+        nonneg = ("lost_turn_rate", "landmark_clearance", "braking_deceleration", "footstep_velocity_weight", "mode_dwell", "rotation_depth", "capture_radius", "planning_margin", "min_speed", "mode_hysteresis", "heading_lead", "yaw_rate_weight", "visibility_margin", "noise_position_std",
                   "noise_yaw_std_deg", "obstacle_margin", "shadow_margin")
         for name in nonneg:
             v = getattr(self, name)

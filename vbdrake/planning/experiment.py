@@ -85,8 +85,11 @@ class PlannerPlan:
     unobstructed_length_camera: float
 
 
-def make_plan(scenario) -> PlannerPlan:
-    cfg = scenario.planner
+def make_plan(scenario, cfg=None) -> PlannerPlan:
+    """The plan from the scenario's start (``initial_com``) for its planner task, or for
+    ``cfg`` (a :class:`~vbdrake.planning.config.PlannerConfig`: another task's planner, the
+    mission's)."""
+    cfg = scenario.planner if cfg is None else cfg
     cfg.validate()
     t0 = time.perf_counter()
     start = np.asarray(scenario.initial_com, float)

@@ -148,7 +148,9 @@ class PlannerVectorField(LeafSystem):
     yaw error yaw_hat - yaw against the generator's trunk yaw; while ``pose_valid`` is 0 the
     state is held, the speed slewed to zero and the yaw-rate command zero (the robot that does
     not know where it is stops; the sub-goal, the arrival and the averaging buffer wait for
-    the next valid estimate).
+    the next valid estimate) -- or, with ``lost_turn_rate`` > 0, the turn in place towards the
+    landmark where the (not valid, dead-reckoned) estimate places it: ``turn_gain`` times the
+    bearing, at most ``lost_turn_rate`` (the robot looks for the landmark it lost).
 
     Switching the field's mode (forward / lateral / backward, see :meth:`FieldGrid.lookup`):
     a switch against the synthesis' order (backward -> forward, which no optimal path makes)
@@ -313,6 +315,18 @@ class PlannerVectorField(LeafSystem):
         n_p, n_yaw = self.noise(k)
         return c[:2] + n_p, n_yaw
 
+    def search_rate(self, context) -> float:
+        """The yaw rate while lost: towards the landmark as the not-valid estimate places it,
+        ``turn_gain`` times its bearing, capped at ``lost_turn_rate`` (0 without it)."""
+        cfg = self.config
+        if cfg.lost_turn_rate <= 0 or self.localization != "estimate":
+            return 0.0
+        est = np.asarray(self._pose_port.Eval(context), float)
+        landmark = self.fields[0].landmark
+        los = math.atan2(landmark[1] - est[1], landmark[0] - est[0])
+        err = float(wrap_angle(los - est[2]))
+        return min(cfg.lost_turn_rate, max(-cfg.lost_turn_rate, cfg.turn_gain * err))
+
     def _update(self, context, discrete_state):
         yaw = float(self._yaw_port.Eval(context)[0])
         if not math.isfinite(yaw):
@@ -326,7 +340,9 @@ class PlannerVectorField(LeafSystem):
             held = dc.replace(was, speed=0.0)
             if int(old[_BUF + 2 * self.average_samples]) > 1:
                 held = self._slew(held, was)
-            new[_FIELD], new[_YAW_RATE] = held.as_vector(), 0.0
+            seen = int(old[_BUF + 2 * self.average_samples]) > 0  # a valid estimate before
+            new[_FIELD], new[_YAW_RATE] = held.as_vector(), (self.search_rate(context)
+                                                              if seen else 0.0)
             discrete_state.get_mutable_vector(self._state).SetFromVector(new)
             return
         p_est, n_yaw = located

@@ -54,6 +54,17 @@ class Component:
         """Pieces of the generator."""
         return []
 
+    def exclusive(self, asm) -> list:
+        """Groups of this component's piece names never active together (a mission's
+        phases: they may share the velocity and yaw-target slots; the generator's
+        ``exclusive``)."""
+        return []
+
+    def add_geometry(self, plant, scene_graph) -> None:
+        """Register this component's own scene geometry (the humanoid's station calls it
+        before the plant is finalized: collision geometry on ``plant``, what the cameras see
+        on ``scene_graph``)."""
+
     def add(self, asm) -> None:
         """Add and wire this component's systems (the station and the generator exist)."""
 
@@ -199,8 +210,9 @@ def assemble(scenario: Scenario, meshcat=None) -> Assembly:
     for c in comps:
         params = c.walking_parameters(params)
     pieces = [p for c in comps for p in c.pieces(asm)]
+    exclusive = [tuple(g) for c in comps for g in c.exclusive(asm)]
     asm.generator = asm.builder.AddNamedSystem("pattern_generator", WalkingPatternGenerator(
-        params, pieces=pieces or None, initial_com_xy=scenario.initial_com,
+        params, pieces=pieces or None, exclusive=exclusive, initial_com_xy=scenario.initial_com,
         initial_yaw=scenario.initial_yaw,
         closed_loop=getattr(scenario.robot, "closed_loop", True)))
     robot.connect(asm)

@@ -15,13 +15,14 @@ from vbdrake.scenario.build import Component, command_schedule
 def registry() -> dict:
     """Schema type -> its component class."""
     from vbdrake.drive import DriveTask
+    from vbdrake.mission.task import MissionTask
     from vbdrake.perception.task import FootholdConstraint, StereoPerception
     from vbdrake.planning.task import PlannerTask
     from vbdrake.scenario import schema as s
     from vbdrake.servo.task import MarkerPerception, ServoTask
 
     return {s.Reduced: ReducedRobot, s.Humanoid: HumanoidRobot, s.Velocity: VelocityTask,
-            s.Planner: PlannerTask, s.Servo: ServoTask, s.Drive: DriveTask,
+            s.Planner: PlannerTask, s.Servo: ServoTask, s.Drive: DriveTask, s.Mission: MissionTask,
             s.MarkerFeatures: MarkerPerception, s.StereoTsdf: StereoPerception,
             s.Footholds: FootholdConstraint}
 
@@ -141,6 +142,8 @@ class HumanoidRobot(Component):
                 boxes.extend(add_terrain(plant, sg, sc.scene))
             for i, poster in enumerate(sc.scene.posters):
                 add_poster(sg, poster, source_name="poster" if i == 0 else f"poster_{i}")
+            for c in asm.components[1:]:  # a component's own geometry (the mission's landmark)
+                c.add_geometry(plant, sg)
 
         station = MakeHumanoidStation(
             sc.walking, plant_time_step=cfg.plant_time_step,

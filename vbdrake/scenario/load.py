@@ -53,6 +53,7 @@ ALIASES = {
 }
 # the list each tag lives in, and the tag an untagged item of that list is (the first member)
 LISTS = {"Velocity": "tasks", "Planner": "tasks", "Servo": "tasks", "Drive": "tasks",
+         "Mission": "tasks",
          "MarkerFeatures": "perception", "StereoTsdf": "perception", "Footholds": "constraints"}
 UNTAGGED = {"tasks": "Velocity", "perception": "MarkerFeatures", "constraints": "Footholds"}
 

@@ -26,6 +26,9 @@ import math
 import typing
 
 from vbdrake.locomotion.footholds import FootholdParameters
+from vbdrake.mission.config import MissionTarget, Pillar
+from vbdrake.mission.localizer import LocalizerConfig
+from vbdrake.mission.supervisor import MissionConfig
 from vbdrake.parameters import CameraParameters, WalkingParameters
 from vbdrake.planning.config import Obstacle, PlannerConfig
 from vbdrake.perception.config import ReconstructionConfig, SceneObject, StairsConfig
@@ -199,7 +202,6 @@ class Servo(ServoConfig):
     decoupled (Dune et al.) or both compared."""
 
 
-Task = typing.Union[Velocity, Planner, Servo, Drive]
 
 
 # ----------------------------------------------------------------------------------------
@@ -229,6 +231,100 @@ class Footholds(FootholdParameters):
 
 
 Constraint = typing.Union[Footholds]
+
+
+# ----------------------------------------------------------------------------------------
+# The mission: every chapter in one task
+# ----------------------------------------------------------------------------------------
+def _mission_planner() -> PlannerConfig:
+    # phi_max: the pillar's marker whole in the image along the default layout's path with the
+    # trunk's bearing 0.05 rad off the synthesis' (0.5 rad, the camera's half field of view,
+    # lost the marker at the image's edge; the layout check refuses 0.35 there);
+    # lost_turn_rate: a lost landmark is looked for
+    return PlannerConfig(phi_max=0.3, holonomic=True, landmark_clearance=0.0,
+                         lost_turn_rate=0.3, grid_extent=3.0)
+
+
+def _mission_servo() -> ServoConfig:
+    # vs-humanoid's (the humanoid's sway, the lurch of the first steps: see that scenario)
+    return ServoConfig(scheme="coupled", vx_max=0.2, vy_max=0.45, damping_weight=0.03,
+                       ramp=3.2)
+
+
+def _mission_stereo() -> StereoTsdf:
+    return StereoTsdf(heightmap_cell=0.01, camera_period=0.2)
+
+
+def _mission_footholds() -> Footholds:
+    return Footholds(edge_margin=0.015, sample_spacing=0.01)
+
+
+@dc.dataclass
+class Mission:
+    """The whole thesis as one mission (issue 15), on the humanoid, from rendered pixels:
+    plan (ch. 5) from the start to ``goal`` keeping the ``landmark`` pillar in view, localized
+    from its markers; cross the scene's stairs (ch. 6) from the stereo reconstruction that
+    runs the whole mission; servo (ch. 4) to the ``target`` pose in front of its poster. A
+    :class:`~vbdrake.mission.supervisor.MissionSupervisor` switches the phases
+    (:mod:`vbdrake.mission.task`).
+
+    The layout: the start is the scenario's ``initial_com``/``initial_yaw``, the stairs its
+    ``scene.stairs`` (``scene.terrain: stairs``; along +x); ``goal`` (x, y) the planner's
+    goal region (empty: on the stairs' axis, ``approach`` m before the first riser); the
+    landmark (:class:`~vbdrake.mission.config.Pillar`) and the target
+    (:class:`~vbdrake.mission.config.MissionTarget`) are the mission's own.
+
+    The blocks of the chapters: ``planner`` (how the field is followed; its ``landmark`` and
+    ``goal`` are the mission's), ``localizer``, ``supervisor`` (timeouts, ramps, the terrain
+    phase's speed; its piece lists are the mission's), ``servo`` (coupled; its ``goal`` is
+    the target pose), ``stereo`` (the stereo head and TSDF; the map's box is the layout's) and
+    ``footholds``. ``marker_period`` (s): the marker detection's rate (landmark and target,
+    one image); ``marker_refinement``: its corners' (:func:`~vbdrake.servo.features.
+    detect_markers`: ``subpix`` is 4 times faster than ``apriltag`` on the textured floor,
+    as accurate there); ``marker_search_every``: the whole image is searched every so many
+    frames, between them the neighbourhood of the markers last seen (0: always the whole
+    image)."""
+
+    landmark: Pillar = dc.field(default_factory=Pillar)
+    goal: list[float] = dc.field(default_factory=list)
+    approach: float = 1.2
+    target: MissionTarget = dc.field(default_factory=MissionTarget)
+    marker_period: float = 0.1
+    marker_refinement: str = "subpix"
+    marker_search_every: int = 5
+    planner: PlannerConfig = dc.field(default_factory=_mission_planner)
+    localizer: LocalizerConfig = dc.field(default_factory=LocalizerConfig)
+    supervisor: MissionConfig = dc.field(default_factory=MissionConfig)
+    servo: ServoConfig = dc.field(default_factory=_mission_servo)
+    stereo: StereoTsdf = dc.field(default_factory=_mission_stereo)
+    footholds: Footholds = dc.field(default_factory=_mission_footholds)
+
+    def validate(self) -> None:
+        self.landmark.validate()
+        self.target.validate()
+        if self.goal and (len(self.goal) != 2 or not all(math.isfinite(x) for x in self.goal)):
+            raise ValueError(f"goal must be empty or (x, y), got {self.goal!r}")
+        for name in ("approach", "marker_period"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        from vbdrake.servo.features import CORNER_REFINEMENTS
+
+        if self.marker_search_every < 0:
+            raise ValueError(f"marker_search_every must be >= 0, got {self.marker_search_every}")
+        if self.marker_refinement not in CORNER_REFINEMENTS:
+            raise ValueError(f"marker_refinement must be one of {', '.join(CORNER_REFINEMENTS)}, "
+                             f"got {self.marker_refinement!r}")
+        self.localizer.validate()
+        self.supervisor.validate()
+        self.stereo.validate()
+        self.footholds.validate()
+        if self.servo.scheme != "coupled":
+            raise ValueError(f"servo.scheme: the mission's servo is coupled (the humanoid's), "
+                             f"got {self.servo.scheme!r}")
+
+
+Task = typing.Union[Velocity, Planner, Servo, Drive, Mission]
 
 
 # ----------------------------------------------------------------------------------------
@@ -277,7 +373,9 @@ class Scenario:
     @property
     def kind(self) -> str:
         """What the scenario is mainly about (the campaign's default plots, the README's
-        table): planner, servo, rough, reconstruct, humanoid or walking."""
+        table): mission, planner, servo, rough, reconstruct, humanoid or walking."""
+        if self.find(Mission) is not None:
+            return "mission"
         if self.find(Planner) is not None:
             return "planner"
         if self.find(Servo) is not None:

@@ -44,24 +44,31 @@ def _core(cam: CameraParameters):
                             ClippingRange(0.05, 30.0), RigidTransform())
 
 
-def desired_features(scenario, cam: CameraParameters, with_depths: bool = False):
-    """s*: the features the detector finds in the image rendered from the goal pose (and their
-    depths Z* by PnP with ``with_depths``)."""
-    cfg = scenario.servo
+def render_image(add_scene, R_WC, p_WC, cam: CameraParameters) -> np.ndarray:
+    """The colour image (H, W, 4) that a camera of ``cam``'s intrinsics (``CameraInfo(w, h,
+    fov_y)``) at (R_WC, p_WC) sees of the geometry ``add_scene(scene_graph)`` registers."""
     b = DiagramBuilder()
     sg = b.AddSystem(SceneGraph())
     sg.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    poster = scenario.scene.posters[0]
-    add_poster(sg, poster)
-    R, p = camera_pose(cfg.goal[:2], cfg.goal[2], cam, scenario.walking.com_height)
+    add_scene(sg)
     core = _core(cam)
-    sensor = b.AddSystem(RgbdSensor(sg.world_frame_id(), RigidTransform(RotationMatrix(R), p),
+    sensor = b.AddSystem(RgbdSensor(sg.world_frame_id(),
+                                    RigidTransform(RotationMatrix(R_WC), p_WC),
                                     ColorRenderCamera(core, False),
                                     DepthRenderCamera(core, DepthRange(0.06, 29.0))))
     b.Connect(sg.get_query_output_port(), sensor.query_object_input_port())
     d = b.Build()
     ctx = d.CreateDefaultContext()
-    rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
+    return np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
+
+
+def desired_features(scenario, cam: CameraParameters, with_depths: bool = False):
+    """s*: the features the detector finds in the image rendered from the goal pose (and their
+    depths Z* by PnP with ``with_depths``)."""
+    cfg = scenario.servo
+    poster = scenario.scene.posters[0]
+    R, p = camera_pose(cfg.goal[:2], cfg.goal[2], cam, scenario.walking.com_height)
+    rgb = render_image(lambda sg: add_poster(sg, poster), R, p, cam)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
         raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
@@ -107,27 +114,30 @@ def _humanoid_scene(scenario, builder, poster):
     return plant, sg
 
 
-def humanoid_desired_features(scenario, cam: CameraParameters):
-    """(s*, Z*): what the humanoid's head camera sees standing at the goal pose."""
+def humanoid_desired_features(scenario, cam: CameraParameters, goal=None, poster=None,
+                              z: float = 0.0):
+    """(s*, Z*): what the humanoid's head camera sees standing at the goal pose (x, y, yaw;
+    default the servo task's) with its soles at height ``z``, of ``poster`` (default the
+    scene's first)."""
     from vbdrake.control import humanoid_model as hm
 
-    cfg = scenario.servo
-    poster = scenario.scene.posters[0]
+    goal = list(scenario.servo.goal if goal is None else goal)
+    poster = scenario.scene.posters[0] if poster is None else poster
     b = DiagramBuilder()
     plant, sg = _humanoid_scene(scenario, b, poster)
     sensor = _head_camera(b, plant, sg, cam)
     d = b.Build()
     ctx = d.CreateDefaultContext()
     plant_ctx = plant.GetMyContextFromRoot(ctx)
-    hm.set_standing_pose(plant, plant_ctx, *cfg.goal)
+    hm.set_standing_pose(plant, plant_ctx, *goal, z=z)
     rgb = np.asarray(sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(ctx)).data)
     corners = detect_corners(rgb, poster.marker_id)
     if corners is None:
-        raise ValueError(f"servo.goal {cfg.goal}: the target is not visible from the goal pose")
+        raise ValueError(f"servo.goal {goal}: the target is not visible from the goal pose")
     s, Z = features_from_corners(corners, cam, poster.marker_size)
     # As the FeatureStabilizer presents the measured ones: in the model camera's orientation.
     R_WA = plant.GetFrameByName(hm.LEFT_CAMERA).CalcPoseInWorld(plant_ctx).rotation().matrix()
-    R_WB = rot_z(cfg.goal[2]) @ cam.R_MC()
+    R_WB = rot_z(goal[2]) @ cam.R_MC()
     return rotate_features(s, Z, R_WB.T @ R_WA)
 
 

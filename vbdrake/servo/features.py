@@ -87,29 +87,68 @@ def marker_texture(poster: PosterConfig, pixels: int = 512) -> Path:
     return path
 
 
-def detect_corners(rgb: np.ndarray, marker_id: int = 0) -> np.ndarray | None:
-    """Pixel coordinates (4, 2) of the marker's corners (OpenCV convention: pixel centres at
-    integers), or None when it is not found."""
+CORNER_REFINEMENTS = {"apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+                      "subpix": cv2.aruco.CORNER_REFINE_SUBPIX}
+
+
+def detect_markers(rgb: np.ndarray, refinement: str = "apriltag",
+                   window=None) -> dict[int, np.ndarray]:
+    """Every marker of the dictionary in the image: id -> pixel coordinates (4, 2) of its
+    corners (OpenCV convention: pixel centres at integers; the detector's order).
+    ``window`` (x0, y0, x1, y1) px: only that part of the image is searched (the corners
+    still in the whole image's pixels).
+
+    ``refinement``: ``apriltag`` measured best on Drake renders of a poster on plain ground
+    (median 0.16 px, max 0.68 px against 0.91 / 1.77 px with ``subpix``; 12 poses 2-4 m
+    from the poster, 640 x 480), and on the mission's pillar on the stereo scene's textured
+    floor (16 poses 1.4-3.2 m: median 0.12 px, max 0.39 px against 0.58 / 1.48 px), but the
+    floor's texture makes it 100-110 ms an image there (25 ms in a window round the
+    markers), ``subpix`` 22-27 ms.
+
+    The two give their corners in conventions half a pixel apart, measured against the
+    projection (:func:`features_from_corners` and the sensor's principal point c must
+    match): ``apriltag``'s corner u is the ray (u - c) / f, ``subpix``'s (u + 0.5 - c) / f.
+    :func:`features_from_corners` takes (u + 0.5 - w / 2) / f: right for ``apriltag`` on a
+    sensor of ``CameraInfo(w, h, fov_y)`` (c = w / 2 - 0.5: the servo's camera), and for
+    ``subpix`` on one of the stereo intrinsics' (c = w / 2: the mission reads the stereo's
+    left camera)."""
+    if window is not None:
+        x0, y0, x1, y1 = (int(v) for v in window)
+        found = detect_markers(rgb[y0:y1, x0:x1], refinement)
+        return {i: c + np.array([x0, y0], float) for i, c in found.items()}
     gray = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2GRAY)
     params = cv2.aruco.DetectorParameters()
-    # AprilTag refinement measured best on Drake renders: median 0.16 px, max 0.68 px against
-    # 0.91 / 1.77 px with CORNER_REFINE_SUBPIX (12 poses 2-4 m from the poster, 640 x 480).
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+    if refinement not in CORNER_REFINEMENTS:
+        raise ValueError(f"corner refinement must be one of {', '.join(CORNER_REFINEMENTS)}, "
+                         f"got {refinement!r}")
+    params.cornerRefinementMethod = CORNER_REFINEMENTS[refinement]
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(DICTIONARY), params)
     corners, ids, _ = detector.detectMarkers(gray)
     if ids is None:
-        return None
+        return {}
+    out = {}
     for c, i in zip(corners, ids.ravel()):
-        if int(i) == marker_id:
-            return c.reshape(4, 2).astype(float)
-    return None
+        out.setdefault(int(i), c.reshape(4, 2).astype(float))  # the first of an id seen twice
+    return out
+
+
+def detect_corners(rgb: np.ndarray, marker_id: int = 0) -> np.ndarray | None:
+    """Pixel coordinates (4, 2) of the marker's corners (OpenCV convention: pixel centres at
+    integers), or None when it is not found."""
+    return detect_markers(rgb).get(int(marker_id))
+
+
+def normalized_corners(corners_px: np.ndarray, cam: CameraParameters) -> np.ndarray:
+    """Detected corners (pixels, OpenCV convention) as normalized image coordinates (4, 2)."""
+    K = cam.K()
+    return (np.asarray(corners_px, float) + 0.5 - K[:2, 2]) / K[0, 0]
 
 
 def features_from_corners(corners_px: np.ndarray, cam: CameraParameters, marker_size: float):
     """(s (4, 2) normalized coordinates, Z (4,) depths by PnP) of detected corners."""
     K = cam.K()
     uv = corners_px + 0.5  # OpenCV pixel centres are integers; Drake's are at i + 0.5
-    s = (uv - K[:2, 2]) / K[0, 0]
+    s = normalized_corners(corners_px, cam)
     h = 0.5 * marker_size
     obj = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
     ok, rvec, tvec = cv2.solvePnP(obj, uv.reshape(-1, 1, 2), K, None,
@@ -171,6 +210,81 @@ class FeatureMeasurement(NamedValue):
         return data[0:8], data[8:12], data[12] > 0.5
 
 
+MAX_MARKERS = 4  # the slots of a MarkerDetections: the faces of a landmark pillar
+
+
+@dc.dataclass(frozen=True, eq=False)
+class MarkerDetections(NamedValue):
+    """The markers of a landmark in one image (the faces of a pillar, each its own id): the
+    :class:`FeatureEstimator`'s ``markers`` output (with ``landmark_ids``), the
+    :class:`~vbdrake.mission.localizer.LandmarkLocalizer`'s input.
+
+    :data:`MAX_MARKERS` slots, in the order of the ids asked for: ``ids`` (the marker id of
+    each slot, -1 for an unused one), ``s`` (slots, 4, 2) the corners' normalized image
+    coordinates in the detector's order (read-only), ``visible`` (slots,) whether each was
+    found in the image (when not, its ``s`` is zero).
+
+    Named vector (logs, and the estimator's state): ``id0`` ... ``id3``, ``visible0`` ...
+    ``visible3``, then ``m0_x0``, ``m0_y0`` ... ``m3_y3``.
+    """
+
+    ids: tuple
+    s: np.ndarray
+    visible: tuple
+
+    VECTOR_NAMES: ClassVar[tuple[str, ...]] = (
+        *(f"id{k}" for k in range(MAX_MARKERS)), *(f"visible{k}" for k in range(MAX_MARKERS)),
+        *(f"m{k}_{a}{i}" for k in range(MAX_MARKERS) for i in range(4) for a in ("x", "y")))
+
+    def __post_init__(self):
+        ids = tuple(int(i) for i in self.ids)
+        if len(ids) > MAX_MARKERS:
+            raise ValueError(f"MarkerDetections: at most {MAX_MARKERS} markers, got {len(ids)}")
+        n = MAX_MARKERS - len(ids)
+        s = np.asarray(self.s, float).reshape(-1, 4, 2)
+        object.__setattr__(self, "ids", ids + (-1,) * n)
+        object.__setattr__(self, "s", frozen_array(np.concatenate([s, np.zeros((n, 4, 2))])
+                                                   if n else s, (MAX_MARKERS, 4, 2)))
+        vis = tuple(bool(v) for v in self.visible)
+        object.__setattr__(self, "visible", vis + (False,) * (MAX_MARKERS - len(vis)))
+
+    @classmethod
+    def none(cls, ids=()) -> "MarkerDetections":
+        """Nothing seen (the ports' model value)."""
+        return cls(tuple(ids), np.zeros((len(ids), 4, 2)), (False,) * len(ids))
+
+    @property
+    def seen(self) -> dict:
+        """marker id -> corners s (4, 2) of the markers found."""
+        return {i: self.s[k] for k, i in enumerate(self.ids) if i >= 0 and self.visible[k]}
+
+    @property
+    def any_visible(self) -> bool:
+        return any(self.visible)
+
+    def as_vector(self) -> np.ndarray:
+        return np.concatenate([np.asarray(self.ids, float), np.asarray(self.visible, float),
+                               self.s.reshape(-1)])
+
+    @classmethod
+    def from_vector(cls, v) -> "MarkerDetections":
+        v = np.asarray(v, float)
+        k = MAX_MARKERS
+        return cls(tuple(int(round(x)) for x in v[:k]), v[2 * k:].reshape(k, 4, 2),
+                   tuple(bool(x > 0.5) for x in v[k:2 * k]))
+
+    def rotated(self, R_BA: np.ndarray) -> "MarkerDetections":
+        """The detections a camera B at the same optical centre would see (R_BA: the camera
+        A that saw them in B; :func:`~vbdrake.servo.model.rotate_features`)."""
+        from vbdrake.servo.model import rotate_features
+
+        s = self.s.copy()
+        for k, vis in enumerate(self.visible):
+            if vis:
+                s[k] = rotate_features(s[k], np.ones(4), R_BA)[0]
+        return MarkerDetections(self.ids, s, self.visible)
+
+
 class FeatureEstimator(LeafSystem):
     """Detects the poster's marker in the colour image every ``period`` and holds the result.
 
@@ -178,17 +292,33 @@ class FeatureEstimator(LeafSystem):
 
         name: FeatureEstimator
         input_ports: [color_image]
-        output_ports: [features]
+        output_ports: [features, markers (landmark_ids)]
 
     ``features``: a :class:`FeatureMeasurement`: the normalized image coordinates s (4, 2),
     the four depths Z (PnP), and whether the marker was found (lost: s and Z hold their last
     values). Depends on its state only (its named vector).
+
+    With ``landmark_ids`` (at most :data:`MAX_MARKERS`), a second output ``markers``: a
+    :class:`MarkerDetections` of those ids found in the same image (one detection for the
+    target and the landmark), from its own state. ``refinement``: the corners'
+    (:func:`detect_markers`). ``search_every`` N > 0: between whole-image searches every N
+    images, only the neighbourhood of the markers last found is searched
+    (:meth:`search_window`).
     """
 
     def __init__(self, cam: CameraParameters, poster: PosterConfig, period: float = 0.1,
-                 offset: float = 0.0):
+                 offset: float = 0.0, landmark_ids=(), refinement: str = "apriltag",
+                 search_every: int = 0, search_margin_px: float = 40.0):
         super().__init__()
-        self.cam, self.poster = cam, poster
+        if refinement not in CORNER_REFINEMENTS:
+            raise ValueError(f"FeatureEstimator: refinement must be one of "
+                             f"{', '.join(CORNER_REFINEMENTS)}, got {refinement!r}")
+        if search_every < 0:
+            raise ValueError(f"FeatureEstimator: search_every must be >= 0, got {search_every}")
+        self.cam, self.poster, self.refinement = cam, poster, refinement
+        self.period, self.offset = float(period), float(offset)
+        self.search_every, self.search_margin_px = int(search_every), float(search_margin_px)
+        self.landmark_ids = tuple(int(i) for i in landmark_ids)
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", Value(ImageRgba8U(cam.width, cam.height)))
         self._state = self.DeclareDiscreteState(np.zeros(len(FeatureMeasurement.VECTOR_NAMES)))
@@ -196,20 +326,63 @@ class FeatureEstimator(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclareAbstractOutputPort(
             "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc,
-            prerequisites_of_calc={self.xd_ticket()})
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self._markers = None
+        if self.landmark_ids:
+            none = MarkerDetections.none(self.landmark_ids)
+            self._markers = self.DeclareDiscreteState(none.as_vector())
+            self.DeclareAbstractOutputPort(
+                "markers", lambda: Value[object](none), self._calc_markers,
+                prerequisites_of_calc={self.discrete_state_ticket(self._markers)})
         self.detect_ms: list[float] = []
+
+    def search_window(self, context):
+        """(x0, y0, x1, y1) px to search in this image, or None (the whole image): with
+        ``search_every`` N > 0, the box of the markers found in the last image, grown by
+        half its size and at least ``search_margin_px`` (they move a few pixels between
+        images), except every N-th image and when none was found, when a marker may have
+        come into view."""
+        if self.search_every <= 0:
+            return None
+        k = int(round((context.get_time() - self.offset) / self.period))
+        if k % self.search_every == 0:
+            return None
+        x = context.get_discrete_state(self._state).get_value()
+        last = FeatureMeasurement.from_vector(x)
+        boxes = [last.s] if last.visible else []
+        if self._markers is not None:
+            seen = MarkerDetections.from_vector(
+                context.get_discrete_state(self._markers).get_value()).seen
+            boxes += list(seen.values())
+        if not boxes:
+            return None
+        K = self.cam.K()
+        px = np.vstack(boxes) * K[0, 0] + K[:2, 2] - 0.5
+        lo, hi = px.min(axis=0), px.max(axis=0)
+        grow = np.maximum(0.5 * (hi - lo), self.search_margin_px)
+        lo, hi = np.floor(lo - grow), np.ceil(hi + grow)
+        x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
+        x1, y1 = min(self.cam.width, int(hi[0])), min(self.cam.height, int(hi[1]))
+        return None if x1 - x0 < 8 or y1 - y0 < 8 else (x0, y0, x1, y1)
 
     def _update(self, context, discrete_state):
         img = self._image_port.Eval(context)
         rgb = np.asarray(img.data)
         t0 = time.perf_counter()
-        corners = detect_corners(rgb, self.poster.marker_id)
+        found = detect_markers(rgb, self.refinement, self.search_window(context))
+        corners = found.get(int(self.poster.marker_id))
         last = FeatureMeasurement.from_vector(context.get_discrete_state(self._state).get_value())
         out = FeatureMeasurement(last.s, last.Z, False)
         if corners is not None:
             s, Z = features_from_corners(corners, self.cam, self.poster.marker_size)
             if Z is not None and np.all(Z > 0):
                 out = FeatureMeasurement(s, Z, True)
+        if self._markers is not None:
+            ids = self.landmark_ids
+            seen = MarkerDetections(
+                ids, [normalized_corners(found[i], self.cam) if i in found else np.zeros((4, 2))
+                      for i in ids], [i in found for i in ids])
+            discrete_state.get_mutable_vector(self._markers).SetFromVector(seen.as_vector())
         self.detect_ms.append((time.perf_counter() - t0) * 1e3)
         discrete_state.get_mutable_vector(self._state).SetFromVector(out.as_vector())
 
@@ -217,10 +390,16 @@ class FeatureEstimator(LeafSystem):
         out.set_value(FeatureMeasurement.from_vector(
             context.get_discrete_state(self._state).get_value()))
 
+    def _calc_markers(self, context, out):
+        out.set_value(MarkerDetections.from_vector(
+            context.get_discrete_state(self._markers).get_value()))
 
-def add_poster(scene_graph, poster: PosterConfig, source_name: str = "poster"):
-    """Register the poster as anchored geometry: a thin box whose faces carry the marker
-    texture (illustration and perception roles)."""
+
+def add_poster(scene_graph, poster: PosterConfig, source_name: str = "poster",
+               name: str = "poster", source=None):
+    """Register the poster as anchored geometry named ``name``: a thin box whose faces carry
+    the marker texture (illustration and perception roles), under a new source
+    ``source_name`` (or ``source``, a source id already registered)."""
     from pydrake.geometry import (
         Box,
         GeometryInstance,
@@ -231,9 +410,10 @@ def add_poster(scene_graph, poster: PosterConfig, source_name: str = "poster"):
     from pydrake.geometry import RenderLabel
     from pydrake.math import RigidTransform, RotationMatrix
 
-    source = scene_graph.RegisterSource(source_name)
+    if source is None:
+        source = scene_graph.RegisterSource(source_name)
     X_WP = RigidTransform(RotationMatrix.MakeZRotation(poster.yaw), poster.center)
-    geom = GeometryInstance(X_WP, Box(poster.thickness, poster.size, poster.size), "poster")
+    geom = GeometryInstance(X_WP, Box(poster.thickness, poster.size, poster.size), name)
     perception = PerceptionProperties()
     perception.AddProperty("phong", "diffuse_map", str(marker_texture(poster)))
     perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))

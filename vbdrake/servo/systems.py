@@ -24,7 +24,7 @@ from vbdrake.locomotion.pieces import Contribution, Piece
 from vbdrake.locomotion.systems import SupportPhase
 from vbdrake.locomotion.terms import FootstepVelocityTerm, VelocityTrackingTerm
 from vbdrake.parameters import CameraParameters
-from vbdrake.servo.features import FeatureMeasurement
+from vbdrake.servo.features import FeatureMeasurement, MarkerDetections
 from vbdrake.servo.model import (
     FinalStanceRestTerm,
     ImageVisibilityConstraint,
@@ -376,16 +376,19 @@ class FeatureStabilizer(LeafSystem):
     .. pydrake_system::
 
         name: FeatureStabilizer
-        input_ports: [features, X_WC, trunk_yaw]
-        output_ports: [features]
+        input_ports: [features, X_WC, trunk_yaw, markers (landmark_ids)]
+        output_ports: [features, markers (landmark_ids)]
 
     ``features`` in and out: :class:`~vbdrake.servo.features.FeatureMeasurement` (lost
     features pass unchanged); ``X_WC``: a ``RigidTransform``. Samples ``X_WC`` and the yaw at
     the FeatureEstimator's update times (same period and offset): the features it then
-    outputs are those of the image taken at that time.
+    outputs are those of the image taken at that time. With ``landmark_ids`` (the
+    estimator's), the landmark's :class:`~vbdrake.servo.features.MarkerDetections` are
+    presented the same way (``markers`` in and out).
     """
 
-    def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0):
+    def __init__(self, cam: CameraParameters, period: float, offset: float = 0.0,
+                 landmark_ids=()):
         super().__init__()
         self.cam = cam
         self._features = self.DeclareAbstractInputPort(
@@ -397,20 +400,33 @@ class FeatureStabilizer(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self.DeclareAbstractOutputPort(
             "features", lambda: Value[object](FeatureMeasurement.lost()), self._calc)
+        if landmark_ids:
+            none = MarkerDetections.none(landmark_ids)
+            self._markers = self.DeclareAbstractInputPort("markers", Value[object](none))
+            self.DeclareAbstractOutputPort("markers", lambda: Value[object](none),
+                                           self._calc_markers)
 
     def _sample(self, context, discrete_state):
         x = np.r_[pose_as_vector(self._X.Eval(context)), self._yaw.Eval(context)[0]]
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
+    def model_rotation(self, context) -> np.ndarray:
+        """R_BA: the camera A of the image in the model camera B (the trunk's yaw, R_MC)."""
+        x = context.get_discrete_state(self._state).get_value()
+        R_WA = x[:12].reshape(3, 4)[:, :3]
+        R_WB = rot_z(float(x[12])) @ self.cam.R_MC()
+        return R_WB.T @ R_WA
+
     def _calc(self, context, out):
         f: FeatureMeasurement = self._features.Eval(context)
-        x = context.get_discrete_state(self._state).get_value()
         if f.visible:
-            R_WA = x[:12].reshape(3, 4)[:, :3]
-            R_WB = rot_z(float(x[12])) @ self.cam.R_MC()
-            s, Z = rotate_features(f.s, f.Z, R_WB.T @ R_WA)
+            s, Z = rotate_features(f.s, f.Z, self.model_rotation(context))
             f = FeatureMeasurement(s, Z, True)
         out.set_value(f)
+
+    def _calc_markers(self, context, out):
+        m: MarkerDetections = self._markers.Eval(context)
+        out.set_value(m.rotated(self.model_rotation(context)) if m.any_visible else m)
 
 
 class Occluder(LeafSystem):

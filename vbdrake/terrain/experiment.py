@@ -138,7 +138,7 @@ def perception_metrics(scenario, built, context) -> dict:
     errs = []
     for h in est.history:
         k = int(np.argmin(np.abs(t_true - h["t"])))
-        if abs(t_true[k] - h["t"]) < 0.5 * scenario.reconstruction.camera_period and h["accepted"]:
+        if abs(t_true[k] - h["t"]) < 0.5 * est.config.camera_period and h["accepted"]:
             errs.append(np.linalg.norm(h["X_WC"][:3, 3]
                                        - pose_from_vector(X_true[:, k]).translation()))
 
@@ -191,9 +191,9 @@ def write_outputs(out: Path, scenario, table, context, built, meshcat=None) -> N
         from vbdrake.perception.mesh import volume_mesh, write_ply
         from vbdrake.perception.systems import heightmap_of
 
-        hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
+        hmap = heightmap_of(est.pipeline.volume, est.config)
         np.savez_compressed(out / "heightmap.npz", x=hmap.x, y=hmap.y, z=hmap.z)
-        V, T = volume_mesh(est.pipeline.volume, scenario.reconstruction.min_fused_weight)
+        V, T = volume_mesh(est.pipeline.volume, est.config.min_fused_weight)
         write_ply(out / "surface.ply", V, T)
         if meshcat is not None:
             draw_mesh(meshcat, V, T)
@@ -232,7 +232,7 @@ def plot_rough(path, scenario, table, built) -> None:
     if est is not None:
         from vbdrake.perception.systems import heightmap_of
 
-        hmap = heightmap_of(est.pipeline.volume, scenario.reconstruction)
+        hmap = heightmap_of(est.pipeline.volume, est.config)
         j = int(np.argmin(np.abs(hmap.y - 0.1)))
         ax[0].plot(hmap.x, hmap.z[j], ".", ms=2, color="tab:green", label="reconstructed (y = 0.1)")
     for side, c in (("left", "tab:blue"), ("right", "tab:red")):
