@@ -1,8 +1,9 @@
 # The whole thesis as one mission (issue 15), on the MultibodyPlant humanoid, from rendered
-# pixels. Plan (ch. 5): from (0, 0) the planner's vector field (holonomic correction on)
-# takes the robot to (1.8, 0), 1.2 m before the stairs, keeping the landmark -- a pillar with an
-# ArUco marker on each face, at (3.3, -1.2) beside the stairs -- in its head camera's view; the
-# robot's pose comes from those markers (PnP on every face seen, filtered), not from the truth.
+# pixels. Plan (ch. 5): from (0.2, 0.1) the planner's vector field (holonomic correction on)
+# takes the robot to (1.8, 0), 1.2 m before the stairs, keeping the landmark -- a pillar with
+# two ArUco markers on each face, at (3.3, -1.2) beside the stairs -- in its head camera's
+# view; the robot's pose comes from those markers (PnP on every marker seen, filtered), not
+# from the truth.
 # Terrain (ch. 6): it turns to the stairs and walks up three 8 cm steps on the footholds of the
 # stereo TSDF that runs the whole mission. Servo (ch. 4): on the landing the coupled visual
 # servo brings it to (4.3, 0, 0), the poster 1.8 m ahead; the desired features are those of the
@@ -12,8 +13,8 @@
 description: "the whole thesis: plan with the landmark in view, climb what the cameras see, servo to the target"
 duration: 120.0
 control_period: 0.005
-initial_com: [0.0, 0.0]
-initial_yaw: -0.349  # facing the landmark
+initial_com: [0.2, 0.1]
+initial_yaw: -0.397  # facing the landmark
 walking:
   # The forward reach on the stairs (rough-stairs': HRP-2 steps 0.3 m and more).
   reachability_x: [-0.28, -0.2, 0.0, 0.2, 0.32]

@@ -477,3 +477,21 @@ def test_the_rendered_pillar_is_seen_round_it_and_gives_the_pose(rho, off_deg):
     m = robot_pose_from_markers(seen, {f.marker_id: f for f in pillar.faces()}, CAM, H)
     e = pose_error(m.pose, pose)
     assert math.hypot(e[0], e[1]) < 0.03 and abs(e[2]) < math.radians(1.0)
+
+
+def test_an_image_is_measured_once_however_often_the_localizer_runs():
+    """Markers of one image (their time t) read by a localizer running five times faster
+    than the camera: one measurement, then the estimate is predicted only; a second image
+    (a new t) is measured again."""
+    loc = LandmarkLocalizer(POSTER, CAM, H, period=0.1)
+    context = loc.CreateDefaultContext()
+    s = corners_seen(pose_facing(POSTER, 2.0))
+    port = loc.GetInputPort("markers")
+    port.FixValue(context, MarkerDetections([POSTER.marker_id], [s], [True], 0.0))
+    sim = Simulator(loc, context)
+    sim.AdvanceTo(0.45)
+    est = loc.GetOutputPort("estimate").Eval(context)
+    assert est.accepted == 1 and est.valid
+    port.FixValue(context, MarkerDetections([POSTER.marker_id], [s], [True], 0.5))
+    sim.AdvanceTo(0.95)
+    assert loc.GetOutputPort("estimate").Eval(context).accepted == 2

@@ -70,7 +70,7 @@ def test_typed_values_are_frozen_and_shared_by_copies():
 def _typed_values():
     from vbdrake.locomotion.systems import SupportPhase, SwingFootReference
     from vbdrake.planning.systems import FieldLinearization
-    from vbdrake.servo.features import FeatureMeasurement
+    from vbdrake.servo.features import FeatureMeasurement, MarkerDetections
 
     return [
         SupportPhase.standing(), SupportPhase("single", "right", 0.3, 0.7, 4),
@@ -80,6 +80,8 @@ def _typed_values():
         FieldLinearization.stopped(), FieldLinearization(-2.9, [0.4, -1.2], 0.6, -0.8, -1, 0.17),
         FeatureMeasurement.lost(),
         FeatureMeasurement(np.arange(8.0).reshape(4, 2) / 10, [2.0, 2.1, 2.2, 2.3], True),
+        MarkerDetections.none([1, 2, 3, 4]),
+        MarkerDetections([5, 7], np.arange(16.0).reshape(2, 4, 2) / 20, [False, True], 3.25),
     ]
 
 

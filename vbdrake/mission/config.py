@@ -167,14 +167,20 @@ class LocalizerConfig:
 class Pillar:
     """The landmark: a square pillar standing on the floor at ``center`` (x, y), ``width`` m
     wide and ``height`` m tall, its first face's outward normal along ``yaw``; on each face a
-    marker poster (the face's width, the marker ``marker_fraction`` of it) centred
-    ``marker_z`` m above the floor, ids ``first_id`` + k for the face at ``yaw`` + k pi/2."""
+    column of marker posters (the face's width, the marker ``marker_fraction`` of it), one
+    centred at each of ``marker_rows`` (m above the floor). The marker of row r on the face
+    at ``yaw`` + k pi/2 has the id ``first_id`` + k + 4 r.
+
+    Two rows because the head camera pitches with the gait (about +-4.5 deg walking, more in
+    the first steps): a low marker stays in the top of the view from afar, a high one in the
+    bottom of it up close, so the pillar is seen over a wider range of distances than one
+    marker allows."""
 
     center: list[float] = dc.field(default_factory=lambda: [3.3, -1.2])
     yaw: float = 0.0
     width: float = 0.4
-    height: float = 0.75
-    marker_z: float = 0.5
+    height: float = 0.95
+    marker_rows: list[float] = dc.field(default_factory=lambda: [0.3, 0.7])
     marker_fraction: float = 0.75
     first_id: int = 1
     thickness: float = 0.01  # m of each face's poster board
@@ -182,47 +188,57 @@ class Pillar:
     def validate(self) -> None:
         if len(self.center) != 2 or not all(math.isfinite(x) for x in self.center):
             raise ValueError(f"landmark.center must be (x, y), got {self.center!r}")
-        for name in ("width", "height", "marker_z", "thickness"):
+        for name in ("width", "height", "thickness"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"landmark.{name} must be a positive number, got {v!r}")
         if not (0.2 < self.marker_fraction < 1.0):
             raise ValueError(f"landmark.marker_fraction must be in (0.2, 1): the marker needs "
                              f"a white border, got {self.marker_fraction!r}")
-        if not (0.5 * self.width <= self.marker_z <= self.height - 0.5 * self.width):
-            raise ValueError(f"landmark.marker_z {self.marker_z} puts the markers ({self.width} "
-                             f"m faces) off the pillar (0 to {self.height} m)")
-        if not (0 <= self.first_id and self.first_id + PILLAR_FACES <= 50):
-            raise ValueError(f"landmark.first_id must leave {PILLAR_FACES} ids of the 4x4_50 "
-                             f"dictionary (0 to 46), got {self.first_id!r}")
-        if PILLAR_FACES > MAX_MARKERS:
-            raise ValueError("a pillar has more faces than a MarkerDetections holds")
+        rows = sorted(self.marker_rows)
+        if not rows or len(rows) * PILLAR_FACES > MAX_MARKERS:
+            raise ValueError(f"landmark.marker_rows: 1 to {MAX_MARKERS // PILLAR_FACES} rows of "
+                             f"markers, got {self.marker_rows!r}")
+        half = 0.5 * self.width
+        if any(not math.isfinite(z) for z in rows) or rows[0] < half or rows[-1] > self.height - half:
+            raise ValueError(f"landmark.marker_rows {self.marker_rows} put a marker ({self.width} m "
+                             f"square) off the pillar (0 to {self.height} m)")
+        if any(b - a < self.width - 1e-9 for a, b in zip(rows[:-1], rows[1:])):
+            raise ValueError(f"landmark.marker_rows {self.marker_rows} must be at least the width "
+                             f"{self.width} m apart (the posters would overlap)")
+        if not (0 <= self.first_id and self.first_id + len(rows) * PILLAR_FACES <= 50):
+            raise ValueError(f"landmark.first_id must leave {len(rows) * PILLAR_FACES} ids of the "
+                             f"4x4_50 dictionary, got {self.first_id!r}")
 
     @property
     def ids(self) -> tuple[int, ...]:
-        return tuple(self.first_id + k for k in range(PILLAR_FACES))
+        return tuple(self.first_id + k for k in range(PILLAR_FACES * len(self.marker_rows)))
 
     @property
     def marker_size(self) -> float:
         return self.width * self.marker_fraction
 
     def faces(self) -> list[PosterConfig]:
-        """The four faces' posters, each ``thickness / 2`` outside the pillar's side."""
+        """Every marker's poster (row by row, face by face: the order of :attr:`ids`), each
+        ``thickness / 2`` outside the pillar's side."""
         out = []
-        for k, marker_id in enumerate(self.ids):
-            yaw = self.yaw + 0.5 * math.pi * k
-            n = np.array([math.cos(yaw), math.sin(yaw)])
-            c = np.asarray(self.center, float) + (0.5 * self.width + 0.5 * self.thickness) * n
-            out.append(PosterConfig(center=[float(c[0]), float(c[1]), float(self.marker_z)],
-                                    yaw=float(math.remainder(yaw, 2 * math.pi)),
-                                    size=self.width, marker_fraction=self.marker_fraction,
-                                    marker_id=marker_id, thickness=self.thickness))
+        for r, z in enumerate(self.marker_rows):
+            for k in range(PILLAR_FACES):
+                yaw = self.yaw + 0.5 * math.pi * k
+                n = np.array([math.cos(yaw), math.sin(yaw)])
+                c = (np.asarray(self.center, float)
+                     + (0.5 * self.width + 0.5 * self.thickness) * n)
+                out.append(PosterConfig(
+                    center=[float(c[0]), float(c[1]), float(z)],
+                    yaw=float(math.remainder(yaw, 2 * math.pi)), size=self.width,
+                    marker_fraction=self.marker_fraction,
+                    marker_id=self.first_id + k + PILLAR_FACES * r, thickness=self.thickness))
         return out
 
     @property
     def center_W(self) -> np.ndarray:
-        """The markers' centre on the pillar's axis (x, y, marker_z)."""
-        return np.array([self.center[0], self.center[1], self.marker_z], float)
+        """The middle of the markers on the pillar's axis (x, y, mean row height)."""
+        return np.array([self.center[0], self.center[1], float(np.mean(self.marker_rows))])
 
 
 @dc.dataclass

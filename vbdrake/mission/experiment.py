@@ -59,9 +59,11 @@ def mission_columns(task, asm, context) -> dict:
 
 def frames(task, asm, table, context) -> dict:
     """One entry per marker frame: the image's time, the phase then, which landmark faces
-    were seen, the estimate after the frame, whether it was valid, the true CoM (x, y) at the
-    image's time and the landmark's true bearing in the camera (atan2(x_C, z_C) of the
-    markers' centre on the pillar's axis)."""
+    were seen, the localizer's estimate at its last update before the next frame (the image
+    measured, moved by the odometry to then: what the planner reads), whether it was valid,
+    the true CoM (x, y) at that update and the landmark's true bearing in the camera
+    (atan2(x_C, z_C) of the markers' centre on the pillar's axis) and where that centre is
+    in the image (u, v px)."""
     from vbdrake.servo.features import MarkerDetections
 
     sc = task.scenario
@@ -77,19 +79,25 @@ def frames(task, asm, table, context) -> dict:
     t_img = np.where(t_log[:n] > 0, t_log[:n] - period + frame, 0.0)
     k0 = MarkerDetections.index("visible0")
     seen = markers[k0:k0 + len(task.config.landmark.ids), :n] > 0.5
-    com_x = np.interp(t_img, table["t"], table["com_x"])
-    com_y = np.interp(t_img, table["t"], table["com_y"])
+    # the estimate a sample holds is the localizer's last update before it
+    T, off = sc.walking.sampling_period, task.localizer_offset()
+    t_est = np.where(t_log[:n] > 0, np.ceil((t_log[:n] - off) / T - 1.0 - 1e-9) * T + off, 0.0)
+    com_x = np.interp(t_est, table["t"], table["com_x"])
+    com_y = np.interp(t_est, table["t"], table["com_y"])
     p_L = task.config.landmark.center_W
-    bearing = np.empty(n)
+    bearing, uv = np.empty(n), np.empty((2, n))
+    cam = sc.robot.camera
     for k in range(n):
         X = pose_from_vector(X_WC[:, k])
         p_C = X.rotation().matrix().T @ (p_L - X.translation())
         bearing[k] = math.atan2(p_C[0], p_C[2])
+        uv[:, k] = p_C[:2] / p_C[2] * cam.focal + 0.5 * np.array([cam.width, cam.height])
     err = np.hypot(pose[0, :n] - com_x, pose[1, :n] - com_y)
-    return {"t": t_img, "phase": phase_names(status[0, :n]), "faces_seen": seen.sum(axis=0),
+    return {"t": t_img, "t_estimate": t_est, "phase": phase_names(status[0, :n]),
+            "faces_seen": seen.sum(axis=0),
             "visible": seen.any(axis=0), "est_x": pose[0, :n], "est_y": pose[1, :n],
             "est_yaw": pose[2, :n], "valid": valid[0, :n] > 0.5, "com_x": com_x,
-            "com_y": com_y, "error": err, "bearing": bearing}
+            "com_y": com_y, "error": err, "bearing": bearing, "u": uv[0], "v": uv[1]}
 
 
 def phase_table(mode, t_end: float) -> list[dict]:
@@ -173,8 +181,8 @@ def mission_metrics(task, asm, table, context) -> dict:
 
 
 def write_frames_csv(path, fr) -> None:
-    keys = ("t", "phase", "faces_seen", "visible", "valid", "est_x", "est_y", "est_yaw",
-            "com_x", "com_y", "error", "bearing")
+    keys = ("t", "phase", "faces_seen", "visible", "valid", "t_estimate", "est_x", "est_y",
+            "est_yaw", "com_x", "com_y", "error", "bearing", "u", "v")
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(keys)
@@ -228,24 +236,28 @@ def plot_mission(path, task, asm, table, context, fr) -> None:
     sc, cfg = task.scenario, task.config
     s = task.stairs
     plan = task.plan()
-    fig = plt.figure(figsize=(11, 10.5))
-    ax = fig.add_axes([0.07, 0.36, 0.9, 0.6])
-    side = fig.add_axes([0.07, 0.06, 0.9, 0.24])
+    lm = cfg.landmark
+    poster = task.target_poster()
+    xs = [sc.initial_com[0], lm.center[0], task.goal()[0], poster.center[0], s.start]
+    ys = [sc.initial_com[1], lm.center[1], -0.5 * s.width, 0.5 * s.width, poster.center[1]]
+    xlim, ylim = (min(xs) - 0.5, max(xs) + 0.4), (min(ys) - 0.5, max(ys) + 0.5)
+    plan_h = 10.0 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])  # the plan view at equal scale
+    fig = plt.figure(figsize=(11, plan_h + 3.6))
+    gs = fig.add_gridspec(2, 1, height_ratios=[plan_h, 2.6])
+    ax, side = fig.add_subplot(gs[0]), fig.add_subplot(gs[1])
     draw_field(ax, plan.fields[-1], alpha=0.3, legend=False, arrows=28)
     # the stairs, the landing
     for i in range(s.count):
         run = s.top_run if (i == s.count - 1 and s.top_run > 0) else s.run
         ax.add_patch(Rectangle((s.start + i * s.run, -0.5 * s.width), run, s.width,
                                fc=str(0.85 - 0.12 * i), ec="k", lw=0.8, zorder=2))
-    # the landmark pillar and its faces
-    lm = cfg.landmark
+    # the landmark pillar
     c, sn = math.cos(lm.yaw), math.sin(lm.yaw)
     h = 0.5 * lm.width
     sq = np.array([[-h, -h], [h, -h], [h, h], [-h, h]]) @ np.array([[c, sn], [-sn, c]])
     ax.add_patch(Polygon(sq + lm.center, closed=True, fc="tab:purple", ec="k", zorder=6,
                          label="landmark pillar"))
     # the target poster, the final pose
-    poster = task.target_poster()
     n = np.array([math.cos(poster.yaw), math.sin(poster.yaw)])
     t_ = np.array([-n[1], n[0]]) * 0.5 * poster.size
     p = np.asarray(poster.center[:2])
@@ -275,10 +287,8 @@ def plot_mission(path, task, asm, table, context, fr) -> None:
                              fc=to_rgba(col, 0.15), ec=col, lw=0.6, zorder=4))
     ax.plot(*sc.initial_com, "o", color="tab:green", mec="k", ms=8, zorder=7, label="start")
     ax.plot(*task.goal(), "*", color="red", mec="k", ms=14, zorder=7, label="planner goal")
-    xs = [sc.initial_com[0], lm.center[0], task.goal()[0], poster.center[0], s.start]
-    ys = [sc.initial_com[1], lm.center[1], -0.5 * s.width, 0.5 * s.width, poster.center[1]]
-    ax.set_xlim(min(xs) - 0.5, max(xs) + 0.4)
-    ax.set_ylim(min(ys) - 0.5, max(ys) + 0.5)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -316,5 +326,6 @@ def plot_mission(path, task, asm, table, context, fr) -> None:
     side.set_ylabel("z (m)")
     side.legend(loc="upper left", fontsize=7, ncol=3)
     side.set_title("the climb (terrain and servo phases)")
+    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

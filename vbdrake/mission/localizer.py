@@ -394,6 +394,7 @@ class LocalizerState:
     filter: FilterState = dc.field(default_factory=FilterState)
     t: float = -math.inf  # time of the last update
     measurement: MarkerPose | None = None
+    t_image: float = math.nan  # the time of the last image measured (its markers' t)
 
 
 class LandmarkLocalizer(LeafSystem):
@@ -424,8 +425,10 @@ class LandmarkLocalizer(LeafSystem):
 
     ``faces``: the landmark's posters (one :class:`~vbdrake.servo.features.PosterConfig`, or
     a list: a pillar's faces, each with its own ``marker_id``). Every ``period`` (at
-    ``offset``) the estimate is predicted to the time and, when a marker of the landmark is
-    visible, updated with :func:`robot_pose_from_markers` of the markers seen (``cam``: the
+    ``offset``) the estimate is predicted to the time and, when the markers are those of an
+    image not measured yet (their ``t``: the camera may be slower than the localizer) and a
+    marker of the landmark is visible, updated with :func:`robot_pose_from_markers` of the
+    markers seen (``cam``: the
     camera that took the image, its mount relative to the CoM: the humanoid's left camera is
     ``mount_y = baseline / 2`` off the model's midpoint; ``com_height`` the CoM's over the
     ground). Outputs depend on the state only. The filter's state is the system's abstract
@@ -487,10 +490,14 @@ class LandmarkLocalizer(LeafSystem):
             if not np.all(np.isfinite(velocity)):
                 raise ValueError(f"LandmarkLocalizer: velocity is not finite: {velocity}")
         st = self.filter.predict(old.filter, t - old.t if math.isfinite(old.t) else 0.0, velocity)
-        m = self.measure(self._markers.Eval(context))
-        if m is not None:
-            st, _ = self.filter.update(st, t, m)
-        state.get_mutable_abstract_state(self._state).set_value(LocalizerState(st, t, m))
+        markers = self._markers.Eval(context)
+        m = None
+        if not (markers.t == old.t_image):  # a new image (an image's time NaN: always new)
+            m = self.measure(markers)
+            if m is not None:
+                st, _ = self.filter.update(st, t, m)
+        state.get_mutable_abstract_state(self._state).set_value(
+            LocalizerState(st, t, m, markers.t))
 
     def _estimate(self, ls: LocalizerState) -> PoseEstimate:
         st = ls.filter

@@ -50,6 +50,9 @@ VIEW_MARGIN_PX = 12.0  # the markers' edges kept this far inside the image for t
 # the pillar's faces to 50 deg, tests/test_mission_localizer.py; one at 79 deg was not)
 MAX_FACE_ANGLE = math.radians(55.0)
 HEADING_SLACK = 0.05  # rad the trunk may be off the synthesis' heading in the layout check
+# rad the head camera pitches with the gait, kept free at the image's top and bottom by the
+# layout check (measured walking the default layout: +-4.5 deg, up to 7 deg in the first steps)
+HEAD_PITCH = math.radians(6.0)
 
 
 class MissionTask(Component):
@@ -147,14 +150,25 @@ class MissionTask(Component):
         (at T - control_period), so the field reads the estimate of this period's image."""
         return self.scenario.walking.sampling_period - 2 * self.scenario.control_period
 
+    def localizer_offset(self) -> float:
+        """The localizer's update within the MPC's period: after the frames', before the
+        planner's (it runs at the MPC's rate, measuring each new image once, predicting by
+        the odometry in between)."""
+        T, dt = self.scenario.walking.sampling_period, self.scenario.control_period
+        frame = self.frame_offset() + 0.4 * self.scenario.robot.plant_time_step
+        return frame + 0.5 * (T - dt - frame)
+
     def view_range(self) -> tuple[float, float]:
         """(rho_min, rho_max): the distances from the robot's CoM to the pillar's axis between
         which the camera model (its height over the floor, its pitch and vertical field of
-        view) sees the whole of a face's marker, facing it, with VIEW_MARGIN_PX."""
+        view) sees the whole of some marker of a face, facing it, VIEW_MARGIN_PX and the
+        head's pitch (HEAD_PITCH) inside the image: the highest row's up close, the lowest
+        row's from afar."""
         cam, lm = self.camera(), self.config.landmark
         h = self.scenario.walking.com_height + cam.mount_z
-        half = 0.5 * cam.fov_y - VIEW_MARGIN_PX / cam.focal
-        top, bottom = lm.marker_z + 0.5 * lm.marker_size, lm.marker_z - 0.5 * lm.marker_size
+        half = 0.5 * cam.fov_y - VIEW_MARGIN_PX / cam.focal - HEAD_PITCH
+        top = min(lm.marker_rows) + 0.5 * lm.marker_size  # the lowest marker's top edge
+        bottom = max(lm.marker_rows) - 0.5 * lm.marker_size  # the highest's bottom edge
         up = cam.pitch - half  # the highest ray's depression
         d_min = (h - bottom) / math.tan(cam.pitch + half)
         d_max = (h - top) / math.tan(up) if up > 0 else math.inf
@@ -163,16 +177,19 @@ class MissionTask(Component):
                 d_max + cam.mount_x + 0.5 * lm.width)
 
     def markers_in_view(self, x: float, y: float, yaw: float,
-                        margin_px: float = VIEW_MARGIN_PX) -> bool:
+                        margin_px: float = VIEW_MARGIN_PX, margin_v_px: float | None = None
+                        ) -> bool:
         """Whether the camera model of the robot at (x, y, yaw) (the trunk-fixed camera of
         the planar model, :func:`~vbdrake.servo.model.camera_pose`) sees the whole of some
-        face's marker, ``margin_px`` inside the image, at most MAX_FACE_ANGLE off the face's
-        normal (a face seen nearly edge-on is not detected)."""
+        marker, ``margin_px`` inside the image's sides and ``margin_v_px`` (default the same)
+        inside its top and bottom, at most MAX_FACE_ANGLE off the face's normal (a face seen
+        nearly edge-on is not detected)."""
         from vbdrake.servo.model import camera_pose, image_bounds, project
 
         cam = self.camera()
         R, p = camera_pose((x, y), yaw, cam, self.scenario.walking.com_height)
-        x0, x1, y0, y1 = image_bounds(cam, margin_px)
+        x0, x1, _, _ = image_bounds(cam, margin_px)
+        _, _, y0, y1 = image_bounds(cam, margin_px if margin_v_px is None else margin_v_px)
         for face in self.config.landmark.faces():
             n = np.array([math.cos(face.yaw), math.sin(face.yaw)])
             d = p[:2] - np.asarray(face.center[:2])
@@ -217,7 +234,7 @@ class MissionTask(Component):
         def off_stairs(p, name, margin):
             if s.start - margin < p[0] < self.landing_end() + margin and abs(p[1]) < half_w + margin:
                 raise ValueError(f"{name} {np.round(p[:2], 3).tolist()} is on or within "
-                                 f"{margin} m of the stairs (x {s.start:g} to "
+                                 f"{margin:.2f} m of the stairs (x {s.start:g} to "
                                  f"{self.landing_end():g}, |y| < {half_w:g})")
 
         for p, name in ((start, "the start (initial_com)"), (goal, "the goal"),
@@ -271,6 +288,7 @@ class MissionTask(Component):
         from vbdrake.planning.synthesis import synthesis_at
 
         wobble = VIEW_MARGIN_PX + math.radians(2.0) * cam.focal
+        pitch = VIEW_MARGIN_PX + HEAD_PITCH * cam.focal
         pts = path[::5]
         heading = np.asarray(synthesis_at(pts[:, 0], pts[:, 1], goal, lm, plan.phi)["heading"])
         for p, h in zip(pts, heading):
@@ -279,7 +297,7 @@ class MissionTask(Component):
             los = math.atan2(lm[1] - p[1], lm[0] - p[0])
             nominal = float(wrap_angle(los - h))
             for b in {min(phi, max(-phi, nominal + d)) for d in (-HEADING_SLACK, HEADING_SLACK)}:
-                if not self.markers_in_view(p[0], p[1], los - b, wobble):
+                if not self.markers_in_view(p[0], p[1], los - b, wobble, pitch):
                     raise ValueError(
                         f"at {p.round(2).tolist()} on the planned path the landmark's markers "
                         f"leave the camera's image with the landmark {b:.3f} rad off the "
@@ -310,6 +328,7 @@ class MissionTask(Component):
 
     # -- the component's hooks -----------------------------------------------------------
     def cameras(self, asm):
+        self.check_layout()  # the first hook: before the station is built
         return self.stereo.cameras(asm)
 
     def add_geometry(self, plant, scene_graph) -> None:
@@ -362,7 +381,7 @@ class MissionTask(Component):
         ids = cfg.landmark.ids
         est = b.AddNamedSystem("marker_estimator", FeatureEstimator(
             cam, self.target_poster(), period=period, offset=frame, landmark_ids=ids,
-            refinement=cfg.marker_refinement, search_every=cfg.marker_search_every))
+            refinement=cfg.marker_refinement))
         b.Connect(asm.port("left_camera_rgb"), est.get_input_port())
         stab = b.AddNamedSystem("feature_stabilizer", FeatureStabilizer(
             cam, period, frame, landmark_ids=ids))
@@ -372,7 +391,7 @@ class MissionTask(Component):
         b.Connect(gen.GetOutputPort("trunk_yaw"), stab.GetInputPort("trunk_yaw"))
         loc = b.AddNamedSystem("landmark_localizer", LandmarkLocalizer(
             cfg.landmark.faces(), self.camera(), sc.walking.com_height, cfg.localizer,
-            period=period, offset=frame + 0.5 * (T - dt - frame)))
+            period=T, offset=self.localizer_offset()))
         b.Connect(stab.GetOutputPort("markers"), loc.GetInputPort("markers"))
         # the robot's own velocity between images: the CoM's (its estimator's) and the yaw rate
         mux = b.AddSystem(Multiplexer([9, 3]))

@@ -240,9 +240,11 @@ def _mission_planner() -> PlannerConfig:
     # phi_max: the pillar's marker whole in the image along the default layout's path with the
     # trunk's bearing 0.05 rad off the synthesis' (0.5 rad, the camera's half field of view,
     # lost the marker at the image's edge; the layout check refuses 0.35 there);
-    # lost_turn_rate: a lost landmark is looked for
+    # lost_turn_rate: a lost landmark is looked for; footstep_velocity_weight: the humanoid
+    # walks the holonomic correction's lateral reference only with the footsteps' velocity
+    # term (without it, 0.1 m/s asked, it stepped in place for 26 s and the plan timed out)
     return PlannerConfig(phi_max=0.3, holonomic=True, landmark_clearance=0.0,
-                         lost_turn_rate=0.3, grid_extent=3.0)
+                         lost_turn_rate=0.3, grid_extent=3.0, footstep_velocity_weight=10.0)
 
 
 def _mission_servo() -> ServoConfig:
@@ -279,19 +281,18 @@ class Mission:
     phase's speed; its piece lists are the mission's), ``servo`` (coupled; its ``goal`` is
     the target pose), ``stereo`` (the stereo head and TSDF; the map's box is the layout's) and
     ``footholds``. ``marker_period`` (s): the marker detection's rate (landmark and target,
-    one image); ``marker_refinement``: its corners' (:func:`~vbdrake.servo.features.
-    detect_markers`: ``subpix`` is 4 times faster than ``apriltag`` on the textured floor,
-    as accurate there); ``marker_search_every``: the whole image is searched every so many
-    frames, between them the neighbourhood of the markers last seen (0: always the whole
-    image)."""
+    one image; at the stereo's ``camera_period`` the two read the left camera's one render;
+    the localizer runs at the MPC's rate between images); ``marker_refinement``: its
+    corners' (:func:`~vbdrake.servo.features.detect_markers`: ``subpix`` is 4 times faster
+    than ``apriltag`` on the textured floor, its corners 0.6 px off where ``apriltag``'s are
+    0.1 px, the localization's median error still 2 cm)."""
 
     landmark: Pillar = dc.field(default_factory=Pillar)
     goal: list[float] = dc.field(default_factory=list)
     approach: float = 1.2
     target: MissionTarget = dc.field(default_factory=MissionTarget)
-    marker_period: float = 0.1
+    marker_period: float = 0.2  # s: the stereo's (the left camera's renders are shared)
     marker_refinement: str = "subpix"
-    marker_search_every: int = 5
     planner: PlannerConfig = dc.field(default_factory=_mission_planner)
     localizer: LocalizerConfig = dc.field(default_factory=LocalizerConfig)
     supervisor: MissionConfig = dc.field(default_factory=MissionConfig)
@@ -310,8 +311,6 @@ class Mission:
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
         from vbdrake.servo.features import CORNER_REFINEMENTS
 
-        if self.marker_search_every < 0:
-            raise ValueError(f"marker_search_every must be >= 0, got {self.marker_search_every}")
         if self.marker_refinement not in CORNER_REFINEMENTS:
             raise ValueError(f"marker_refinement must be one of {', '.join(CORNER_REFINEMENTS)}, "
                              f"got {self.marker_refinement!r}")

@@ -91,19 +91,15 @@ CORNER_REFINEMENTS = {"apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
                       "subpix": cv2.aruco.CORNER_REFINE_SUBPIX}
 
 
-def detect_markers(rgb: np.ndarray, refinement: str = "apriltag",
-                   window=None) -> dict[int, np.ndarray]:
+def detect_markers(rgb: np.ndarray, refinement: str = "apriltag") -> dict[int, np.ndarray]:
     """Every marker of the dictionary in the image: id -> pixel coordinates (4, 2) of its
-    corners (OpenCV convention: pixel centres at integers; the detector's order).
-    ``window`` (x0, y0, x1, y1) px: only that part of the image is searched (the corners
-    still in the whole image's pixels).
+    corners (the detector's order).
 
     ``refinement``: ``apriltag`` measured best on Drake renders of a poster on plain ground
     (median 0.16 px, max 0.68 px against 0.91 / 1.77 px with ``subpix``; 12 poses 2-4 m
     from the poster, 640 x 480), and on the mission's pillar on the stereo scene's textured
     floor (16 poses 1.4-3.2 m: median 0.12 px, max 0.39 px against 0.58 / 1.48 px), but the
-    floor's texture makes it 100-110 ms an image there (25 ms in a window round the
-    markers), ``subpix`` 22-27 ms.
+    floor's texture makes it 100-110 ms an image there, ``subpix`` 22-27 ms.
 
     The two give their corners in conventions half a pixel apart, measured against the
     projection (:func:`features_from_corners` and the sensor's principal point c must
@@ -112,10 +108,6 @@ def detect_markers(rgb: np.ndarray, refinement: str = "apriltag",
     sensor of ``CameraInfo(w, h, fov_y)`` (c = w / 2 - 0.5: the servo's camera), and for
     ``subpix`` on one of the stereo intrinsics' (c = w / 2: the mission reads the stereo's
     left camera)."""
-    if window is not None:
-        x0, y0, x1, y1 = (int(v) for v in window)
-        found = detect_markers(rgb[y0:y1, x0:x1], refinement)
-        return {i: c + np.array([x0, y0], float) for i, c in found.items()}
     gray = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2GRAY)
     params = cv2.aruco.DetectorParameters()
     if refinement not in CORNER_REFINEMENTS:
@@ -210,30 +202,34 @@ class FeatureMeasurement(NamedValue):
         return data[0:8], data[8:12], data[12] > 0.5
 
 
-MAX_MARKERS = 4  # the slots of a MarkerDetections: the faces of a landmark pillar
+MAX_MARKERS = 8  # the slots of a MarkerDetections: the markers of a landmark pillar
 
 
 @dc.dataclass(frozen=True, eq=False)
 class MarkerDetections(NamedValue):
-    """The markers of a landmark in one image (the faces of a pillar, each its own id): the
+    """The markers of a landmark in one image (those of a pillar, each its own id): the
     :class:`FeatureEstimator`'s ``markers`` output (with ``landmark_ids``), the
     :class:`~vbdrake.mission.localizer.LandmarkLocalizer`'s input.
 
     :data:`MAX_MARKERS` slots, in the order of the ids asked for: ``ids`` (the marker id of
     each slot, -1 for an unused one), ``s`` (slots, 4, 2) the corners' normalized image
     coordinates in the detector's order (read-only), ``visible`` (slots,) whether each was
-    found in the image (when not, its ``s`` is zero).
+    found in the image (when not, its ``s`` is zero); ``t`` the time the image was taken
+    (NaN: none yet), which tells a reader sampling faster than the camera a new image from
+    the last one again.
 
-    Named vector (logs, and the estimator's state): ``id0`` ... ``id3``, ``visible0`` ...
-    ``visible3``, then ``m0_x0``, ``m0_y0`` ... ``m3_y3``.
+    Named vector (logs, and the estimator's state): ``t``, ``id0`` ... ``id7``,
+    ``visible0`` ... ``visible7``, then ``m0_x0``, ``m0_y0`` ... ``m7_y3``.
     """
 
     ids: tuple
     s: np.ndarray
     visible: tuple
+    t: float = math.nan
 
     VECTOR_NAMES: ClassVar[tuple[str, ...]] = (
-        *(f"id{k}" for k in range(MAX_MARKERS)), *(f"visible{k}" for k in range(MAX_MARKERS)),
+        "t", *(f"id{k}" for k in range(MAX_MARKERS)),
+        *(f"visible{k}" for k in range(MAX_MARKERS)),
         *(f"m{k}_{a}{i}" for k in range(MAX_MARKERS) for i in range(4) for a in ("x", "y")))
 
     def __post_init__(self):
@@ -247,6 +243,7 @@ class MarkerDetections(NamedValue):
                                                    if n else s, (MAX_MARKERS, 4, 2)))
         vis = tuple(bool(v) for v in self.visible)
         object.__setattr__(self, "visible", vis + (False,) * (MAX_MARKERS - len(vis)))
+        object.__setattr__(self, "t", float(self.t))
 
     @classmethod
     def none(cls, ids=()) -> "MarkerDetections":
@@ -263,15 +260,15 @@ class MarkerDetections(NamedValue):
         return any(self.visible)
 
     def as_vector(self) -> np.ndarray:
-        return np.concatenate([np.asarray(self.ids, float), np.asarray(self.visible, float),
-                               self.s.reshape(-1)])
+        return np.concatenate([[self.t], np.asarray(self.ids, float),
+                               np.asarray(self.visible, float), self.s.reshape(-1)])
 
     @classmethod
     def from_vector(cls, v) -> "MarkerDetections":
         v = np.asarray(v, float)
         k = MAX_MARKERS
-        return cls(tuple(int(round(x)) for x in v[:k]), v[2 * k:].reshape(k, 4, 2),
-                   tuple(bool(x > 0.5) for x in v[k:2 * k]))
+        return cls(tuple(int(round(x)) for x in v[1:k + 1]), v[2 * k + 1:].reshape(k, 4, 2),
+                   tuple(bool(x > 0.5) for x in v[k + 1:2 * k + 1]), float(v[0]))
 
     def rotated(self, R_BA: np.ndarray) -> "MarkerDetections":
         """The detections a camera B at the same optical centre would see (R_BA: the camera
@@ -282,7 +279,7 @@ class MarkerDetections(NamedValue):
         for k, vis in enumerate(self.visible):
             if vis:
                 s[k] = rotate_features(s[k], np.ones(4), R_BA)[0]
-        return MarkerDetections(self.ids, s, self.visible)
+        return MarkerDetections(self.ids, s, self.visible, self.t)
 
 
 class FeatureEstimator(LeafSystem):
@@ -301,23 +298,16 @@ class FeatureEstimator(LeafSystem):
     With ``landmark_ids`` (at most :data:`MAX_MARKERS`), a second output ``markers``: a
     :class:`MarkerDetections` of those ids found in the same image (one detection for the
     target and the landmark), from its own state. ``refinement``: the corners'
-    (:func:`detect_markers`). ``search_every`` N > 0: between whole-image searches every N
-    images, only the neighbourhood of the markers last found is searched
-    (:meth:`search_window`).
+    (:func:`detect_markers`).
     """
 
     def __init__(self, cam: CameraParameters, poster: PosterConfig, period: float = 0.1,
-                 offset: float = 0.0, landmark_ids=(), refinement: str = "apriltag",
-                 search_every: int = 0, search_margin_px: float = 40.0):
+                 offset: float = 0.0, landmark_ids=(), refinement: str = "apriltag"):
         super().__init__()
         if refinement not in CORNER_REFINEMENTS:
             raise ValueError(f"FeatureEstimator: refinement must be one of "
                              f"{', '.join(CORNER_REFINEMENTS)}, got {refinement!r}")
-        if search_every < 0:
-            raise ValueError(f"FeatureEstimator: search_every must be >= 0, got {search_every}")
         self.cam, self.poster, self.refinement = cam, poster, refinement
-        self.period, self.offset = float(period), float(offset)
-        self.search_every, self.search_margin_px = int(search_every), float(search_margin_px)
         self.landmark_ids = tuple(int(i) for i in landmark_ids)
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", Value(ImageRgba8U(cam.width, cam.height)))
@@ -336,40 +326,11 @@ class FeatureEstimator(LeafSystem):
                 prerequisites_of_calc={self.discrete_state_ticket(self._markers)})
         self.detect_ms: list[float] = []
 
-    def search_window(self, context):
-        """(x0, y0, x1, y1) px to search in this image, or None (the whole image): with
-        ``search_every`` N > 0, the box of the markers found in the last image, grown by
-        half its size and at least ``search_margin_px`` (they move a few pixels between
-        images), except every N-th image and when none was found, when a marker may have
-        come into view."""
-        if self.search_every <= 0:
-            return None
-        k = int(round((context.get_time() - self.offset) / self.period))
-        if k % self.search_every == 0:
-            return None
-        x = context.get_discrete_state(self._state).get_value()
-        last = FeatureMeasurement.from_vector(x)
-        boxes = [last.s] if last.visible else []
-        if self._markers is not None:
-            seen = MarkerDetections.from_vector(
-                context.get_discrete_state(self._markers).get_value()).seen
-            boxes += list(seen.values())
-        if not boxes:
-            return None
-        K = self.cam.K()
-        px = np.vstack(boxes) * K[0, 0] + K[:2, 2] - 0.5
-        lo, hi = px.min(axis=0), px.max(axis=0)
-        grow = np.maximum(0.5 * (hi - lo), self.search_margin_px)
-        lo, hi = np.floor(lo - grow), np.ceil(hi + grow)
-        x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
-        x1, y1 = min(self.cam.width, int(hi[0])), min(self.cam.height, int(hi[1]))
-        return None if x1 - x0 < 8 or y1 - y0 < 8 else (x0, y0, x1, y1)
-
     def _update(self, context, discrete_state):
         img = self._image_port.Eval(context)
         rgb = np.asarray(img.data)
         t0 = time.perf_counter()
-        found = detect_markers(rgb, self.refinement, self.search_window(context))
+        found = detect_markers(rgb, self.refinement)
         corners = found.get(int(self.poster.marker_id))
         last = FeatureMeasurement.from_vector(context.get_discrete_state(self._state).get_value())
         out = FeatureMeasurement(last.s, last.Z, False)
@@ -381,7 +342,7 @@ class FeatureEstimator(LeafSystem):
             ids = self.landmark_ids
             seen = MarkerDetections(
                 ids, [normalized_corners(found[i], self.cam) if i in found else np.zeros((4, 2))
-                      for i in ids], [i in found for i in ids])
+                      for i in ids], [i in found for i in ids], context.get_time())
             discrete_state.get_mutable_vector(self._markers).SetFromVector(seen.as_vector())
         self.detect_ms.append((time.perf_counter() - t0) * 1e3)
         discrete_state.get_mutable_vector(self._state).SetFromVector(out.as_vector())
