@@ -2,8 +2,8 @@
 writes (metrics.json, trajectory.csv, events.csv, frames.csv, mission.png), as a user would.
 
 The full missions (the default layout, ``vbdrake run mission``, and a second layout) are
-slow (minutes); the default suite runs a short layout through every phase, the safe stand of
-an event that never comes, and the layouts the planner or the cameras cannot serve (refused
+slow (minutes); the default suite runs the default layout's plan phase, the safe stand of an
+event that never comes, and the layouts the planner or the cameras cannot serve (refused
 before anything is built, with one line)."""
 
 import csv
@@ -22,11 +22,8 @@ from vbdrake.scenarios import load_scenario, run_scenario
 SECOND_LAYOUT = ["scene.stairs.start=3.3", "scene.stairs.rise=0.06",
                  "tasks[0].landmark.center=[3.7,1.3]", "initial_com=[0.6,0.1]",
                  f"initial_yaw={math.atan2(1.2, 3.1):.4f}"]
-# A short layout: the start 0.7 m behind the goal, one step, the target near the top.
-SHORT_LAYOUT = ["initial_com=[1.1,0.1]", f"initial_yaw={math.atan2(-1.3, 2.2):.4f}",
-                "scene.stairs.count=1", "scene.stairs.top_run=2.4",
-                "tasks[0].target.past_top=0.5", "tasks[0].target.distance=1.6",
-                "duration=40"]
+# The default layout cut after the planner's arrival (20.6 s): the plan phase and the switch.
+FIRST_PHASE = ["duration=22"]
 
 
 def run(tmp_path, overrides=(), name="mission"):
@@ -93,17 +90,34 @@ def test_a_second_layout_passes_the_same_checks(tmp_path):
     assert m["goal"] == [2.1, 0.0]  # derived from the stairs: approach m before them
 
 
-def test_a_short_mission_goes_through_every_phase(tmp_path):
-    """A short layout (0.6 m of plan, one step, a short servo), in the default suite."""
-    out, m = run(tmp_path, SHORT_LAYOUT, "short")
-    check_mission(out, m, 0.08)
+def test_the_plan_phase_keeps_the_landmark_in_view_and_localizes(tmp_path):
+    """In the default suite (about a minute): the mission's plan phase, cut after the switch
+    to the terrain phase. The whole mission needs more than 40 s of simulation (slow tests):
+    the footholds refuse the floor the pitched cameras have not seen, so the plan must start
+    at least 1.5 m from the goal (the layout check), and there is no shorter layout that
+    reaches the landing."""
+    out, m = run(tmp_path, FIRST_PHASE, "first")
+    assert not m["fell"] and m["qp_failures"] == 0 and m["wbc_failures"] == 0
+    plan, terrain, servo = m["phases"]
+    assert plan["completed"] and terrain["t_start"] == plan["t_end"] < 22.0
+    assert not terrain["completed"] and servo["t_start"] is None
+    assert m["mission_status"] == "incomplete (terrain)" and m["status"] == "failed"
+    assert m["landmark_visible_fraction"] >= 0.95
+    assert m["max_abs_bearing_rad"] <= m["camera_half_fov_rad"]
+    assert m["localization_error_median_m"] <= 0.05
+    # the planner reached its goal region on the estimate: the true CoM there too
+    rows = read_csv(out / "trajectory.csv")
+    at = next(r for r in rows if r["mode"] == "terrain")
+    assert math.hypot(float(at["com_x"]) - m["goal"][0], float(at["com_y"]) - m["goal"][1]) < 0.1
+    frames = read_csv(out / "frames.csv")
+    assert {"t", "phase", "faces_seen", "est_x", "com_x", "error", "bearing"} <= set(frames[0])
 
 
 def test_an_event_that_never_comes_ends_in_the_safe_stand(tmp_path):
     """The planner's arrival never comes within the plan phase's timeout: the mission is
     aborted (status failed, not completed), the robot stops in double support and stands,
     and the run ends end_after s later."""
-    out, m = run(tmp_path, SHORT_LAYOUT + ["tasks[0].supervisor.plan_timeout=3.0"], "abort")
+    out, m = run(tmp_path, FIRST_PHASE + ["tasks[0].supervisor.plan_timeout=3.0"], "abort")
     assert m["status"] == "failed" and m["mission_status"] == "aborted"
     assert not m["completed"] and not m["fell"]
     assert [(p["name"], p["completed"]) for p in m["phases"]] == [
@@ -125,6 +139,7 @@ def test_an_event_that_never_comes_ends_in_the_safe_stand(tmp_path):
     (["tasks[0].goal=[2.6,0.0]"], ["goal", "before the first riser"]),
     (["initial_com=[2.6,-0.3]", "initial_yaw=-0.91"], ["passes", "from the landmark"]),
     (["tasks[0].target.pose=[2.0,0.0,0.0]"], ["target pose", "landing"]),
+    (["initial_com=[1.1,0.1]", "initial_yaw=-0.5337"], ["stereo pair sees", "start farther"]),
 ])
 def test_a_layout_that_cannot_be_served_is_refused_in_one_line(tmp_path, override, words):
     """Refused before anything is built or run: a ValueError of one line naming what to

@@ -53,6 +53,8 @@ HEADING_SLACK = 0.05  # rad the trunk may be off the synthesis' heading in the l
 # rad the head camera pitches with the gait, kept free at the image's top and bottom by the
 # layout check (measured walking the default layout: +-4.5 deg, up to 7 deg in the first steps)
 HEAD_PITCH = math.radians(6.0)
+STEREO_REACH = 2.6  # m of floor ahead the stereo's depth reaches (its max_depth, 3 m, slanted)
+GROUND_SEEN = 0.95  # the fraction of the goal's floor and the way to the stairs to be seen
 
 
 class MissionTask(Component):
@@ -304,7 +306,49 @@ class MissionTask(Component):
                         f"trunk's axis (planner.phi_max {cfg.planner.phi_max:g}, the synthesis "
                         f"{plan.phi:.3f}): lower phi_max or move the start, the goal or the "
                         f"landmark")
+        self.check_ground_seen(path, goal, lm, plan)
         self._checked = True
+
+    def check_ground_seen(self, path, goal, lm, plan) -> None:
+        """The stereo pair must have seen the floor round the goal and from it to the first
+        riser before the terrain phase walks there on its footholds (which refuse unknown
+        cells): along the planned path, with the synthesis' heading, the floor the camera
+        model sees (from its lowest ray's reach to STEREO_REACH m, within the image's sides)
+        must cover GROUND_SEEN of those points. The pitched cameras never see the floor
+        within about 1.1 m of the feet: a goal nearer than that to the start is refused."""
+        from vbdrake.planning.synthesis import synthesis_at
+
+        cam, s = self.camera(), self.stairs
+        h = self.scenario.walking.com_height + cam.mount_z
+        near = h / math.tan(cam.pitch + 0.5 * cam.fov_y)
+        far = min(STEREO_REACH, h / math.tan(max(cam.pitch - 0.5 * cam.fov_y, 1e-3)))
+        half = 0.9 * math.atan(0.5 * cam.width / cam.focal)
+        gx, gy = np.meshgrid(np.arange(-0.3, 0.31, 0.1), np.arange(-0.3, 0.31, 0.1))
+        pts = [np.column_stack([goal[0] + gx.ravel(), goal[1] + gy.ravel()])]
+        cx = np.arange(goal[0] + 0.3, s.start, 0.1)
+        cy = np.arange(-0.2, 0.21, 0.1)
+        X, Y = np.meshgrid(cx, cy)
+        pts.append(np.column_stack([X.ravel(), Y.ravel()]))
+        pts = np.vstack(pts)
+        seen = np.zeros(len(pts), bool)
+        sample = path[::3]
+        heading = np.asarray(synthesis_at(sample[:, 0], sample[:, 1], goal, lm,
+                                          plan.phi)["heading"])
+        for p, th in zip(sample, heading):
+            if not math.isfinite(th):
+                continue
+            c = p + cam.mount_x * np.array([math.cos(th), math.sin(th)])
+            d = np.hypot(*(pts - c).T)
+            b = np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]) - th
+            b = (b + math.pi) % (2 * math.pi) - math.pi
+            seen |= (d >= near) & (d <= far) & (np.abs(b) <= half)
+        if seen.mean() < GROUND_SEEN:
+            raise ValueError(
+                f"on the planned path the stereo pair sees {100 * seen.mean():.0f} % of the "
+                f"floor round the goal {np.round(goal, 2).tolist()} and from it to the stairs "
+                f"(at least {100 * GROUND_SEEN:.0f} %: the footholds refuse unknown ground; "
+                f"the pitched cameras see the floor from {near + cam.mount_x:.2f} m ahead): "
+                f"start farther from the goal")
 
     def plan(self):
         """The planner's plan from the start to the goal (made once)."""
