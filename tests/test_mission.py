@@ -87,7 +87,7 @@ def test_a_second_layout_passes_the_same_checks(tmp_path):
     and 6 cm steps."""
     out, m = run(tmp_path, SECOND_LAYOUT, "second")
     check_mission(out, m, 0.18)
-    assert m["goal"] == [2.1, 0.0]  # derived from the stairs: approach m before them
+    assert m["goal"] == pytest.approx([2.1, 0.0])  # derived: approach m before the stairs
 
 
 def test_the_plan_phase_keeps_the_landmark_in_view_and_localizes(tmp_path):
