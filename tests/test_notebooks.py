@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parent.parent
 TUTORIALS_DIR = ROOT / "tutorials"
 # Every tutorials/*.ipynb, run by test_notebook_runs.
 NOTEBOOKS = ["01_reduced_walking.ipynb", "02_campaigns.ipynb", "03_rough_terrain.ipynb",
-             "04_visual_servoing.ipynb", "05_planner.ipynb", "build_a_diagram.ipynb"]
+             "04_visual_servoing.ipynb", "05_planner.ipynb", "06_mission.ipynb",
+             "build_a_diagram.ipynb"]
 SKIP_TAG = "skip-test"
 TIMEOUT_S = 300
 
