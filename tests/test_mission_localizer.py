@@ -415,7 +415,8 @@ def test_pose_from_the_faces_seen_is_the_true_pose(rho, off_deg):
 
     pillar, pose = pillar_and_pose(rho, off_deg)
     seen = faces_seen(pillar, pose)
-    assert len(seen) == (1 if off_deg % 90 == 0 else 2)
+    rows = len(pillar.marker_rows)  # a marker per row on each face seen
+    assert len(seen) == rows * (1 if off_deg % 90 == 0 else 2)
     faces = {f.marker_id: f for f in pillar.faces()}
     m = robot_pose_from_markers(seen, faces, CAM, H)
     assert np.all(np.abs(pose_error(m.pose, pose)) < 1e-6)
@@ -425,15 +426,16 @@ def test_pose_from_the_faces_seen_is_the_true_pose(rho, off_deg):
 
 
 def test_two_faces_pin_the_sideways_error_one_far_marker_leaves():
-    """At 3.2 m, 40 deg off the first face (both faces in view), 0.3 px of corner noise:
-    across the line of sight the two faces together are more precise than the more frontal
-    one alone (measured, 200 draws: 1.3 against 2.1 cm RMS); unbiased."""
+    """At 3.2 m, 40 deg off the first face (both faces in view, both rows), 0.3 px of corner
+    noise: across the line of sight the four markers together are more than twice as
+    precise as the more frontal face's lower one alone (measured, 200 draws: 0.96 against
+    2.1 cm RMS); unbiased."""
     from vbdrake.mission.localizer import robot_pose_from_markers
 
     pillar, pose = pillar_and_pose(3.2, 40.0)
     faces = {f.marker_id: f for f in pillar.faces()}
     seen = faces_seen(pillar, pose)
-    assert len(seen) == 2
+    assert len(seen) == 2 * len(pillar.marker_rows)
     frontal = pillar.ids[0]
     los = pose[:2] - np.asarray(pillar.center)
     across = np.array([-los[1], los[0]]) / np.linalg.norm(los)
@@ -447,7 +449,7 @@ def test_two_faces_pin_the_sideways_error_one_far_marker_leaves():
     e_one = np.array([pose_error(p, pose) for p in one])
     rms_both = math.sqrt(np.mean((e_both[:, :2] @ across) ** 2))
     rms_one = math.sqrt(np.mean((e_one[:, :2] @ across) ** 2))
-    assert rms_both < 0.75 * rms_one, (rms_both, rms_one)
+    assert rms_both < 0.5 * rms_one, (rms_both, rms_one)
     assert abs(np.mean(e_both[:, :2] @ across)) < 3 * rms_both / math.sqrt(200) + 1e-3
 
 
