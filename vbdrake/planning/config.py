@@ -63,6 +63,10 @@ class PlannerConfig:
     max_heading_rate: float = 0.1  # rad/s the field's heading may turn at the speed chosen
     turn_gain: float = 1.0  # 1/s: the yaw-rate command turns the trunk towards theta*...
     max_turn_rate: float = 0.4  # rad/s ... at most this fast (plus the field's own rate)
+    # rad/s: > 0, while the localization estimate is not valid (localization="estimate": the
+    # landmark lost) the robot stops and turns in place towards the landmark where the
+    # estimate, moved by the odometry, places it, at most this fast (0: it stops, no turn)
+    lost_turn_rate: float = 0.0
     # m: a switch against the synthesis' order (forward, lateral, backward) waits this far
     # past the discontinuity (the CoM sways a few cm across the rotation locus)
     mode_hysteresis: float = 0.2
@@ -126,7 +130,8 @@ class PlannerConfig:
         v.positive("planner.max_gradient", self.max_gradient, 1e3, unit="rad/m")
         v.positive("planner.grid_extent", self.grid_extent, 100.0, unit="m")
         v.positive("planner.roadmap_spacing", self.roadmap_spacing, 10.0, unit="m")
-        nonneg = {"landmark_clearance": 100.0, "capture_radius": 100.0, "min_speed": 2.0,
+        nonneg = {"lost_turn_rate": 10.0, "landmark_clearance": 100.0, "capture_radius": 100.0,
+                  "min_speed": 2.0,
                   "braking_deceleration": 10.0, "footstep_velocity_weight": 1e6,
                   "mode_dwell": 1e4, "rotation_depth": 100.0, "planning_margin": math.pi,
                   "mode_hysteresis": 100.0, "heading_lead": 100.0, "yaw_rate_weight": 1e6,
