@@ -11,6 +11,7 @@ output, a :class:`FeatureMeasurement`.
 
 
 import dataclasses as dc
+import math
 import os
 import time
 from pathlib import Path
