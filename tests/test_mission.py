@@ -12,7 +12,6 @@ import math
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from vbdrake.scenarios import load_scenario, run_scenario

@@ -100,7 +100,7 @@ def frames(task, asm, table, context) -> dict:
             "com_y": com_y, "error": err, "bearing": bearing, "u": uv[0], "v": uv[1]}
 
 
-def phase_table(mode, t_end: float) -> list[dict]:
+def phase_table(mode) -> list[dict]:
     """[{name, t_start, t_end, completed}] for the plan, terrain and servo phases in order:
     when each began and ended (None: not reached / not ended), and whether it ended on its
     own exit event (not a timeout)."""
@@ -111,17 +111,16 @@ def phase_table(mode, t_end: float) -> list[dict]:
         leave = next((tr for tr in log if tr.phase_from == name), None)
         completed = leave is not None and leave.phase_to != "aborted"
         out.append({"name": name, "t_start": start,
-                    "t_end": leave.t if leave is not None else (None if start is None else None),
+                    "t_end": leave.t if leave is not None else None,
                     "completed": bool(completed)})
     return out
 
 
 def mission_metrics(task, asm, table, context) -> dict:
-    sc, cfg = task.scenario, task.config
+    sc = task.scenario
     sup = asm.systems["mission_supervisor"]
     mode = sup.GetOutputPort("mode").Eval(sup.GetMyContextFromRoot(context))
-    t_end = float(table["t"][-1])
-    phases = phase_table(mode, t_end)
+    phases = phase_table(mode)
     fr = frames(task, asm, table, context)
     task._frames = fr
     plan_frames = (fr["phase"] == "plan") & (fr["t"] > 0)
