@@ -42,7 +42,10 @@ def test_two_soles_hull_drops_the_inner_corners():
 
 def test_collinear_points_are_refused():
     with pytest.raises(ValueError, match="collinear"):
-        convex_hull(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))
+        polygon_halfplanes(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))
+    # the hull of points on a segment: its two ends
+    np.testing.assert_array_equal(convex_hull([[1.0, 1.0], [0.0, 0.0], [2.0, 2.0]]),
+                                  [[0.0, 0.0], [2.0, 2.0]])
 
 
 def test_rotations_agree():

@@ -26,14 +26,17 @@ def rot_z(theta: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """The convex hull's vertices (m, 2), counter-clockwise from the lowest-x (then lowest-y)
-    point, collinear points dropped (Andrew's monotone chain; no SciPy: a sole's polygon has a
-    handful of vertices and this is taken at every MPC tick)."""
-    p = np.asarray(points, float)
-    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
-        raise ValueError(f"convex_hull: needs (k >= 3, 2) points, got shape {p.shape}")
-    pts = sorted(set(map(tuple, p)))
+def convex_hull(points) -> np.ndarray:
+    """The convex hull of planar points (k, 2), counter-clockwise from the lowest-x (then
+    lowest-y) point, no repeated or collinear vertices (Andrew's monotone chain, exact for
+    duplicates and collinear points; no SciPy: it runs at every MPC tick). k < 3 only for
+    degenerate input (one point, or points on a segment: its two ends)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if p.shape[0] == 0:
+        raise ValueError("convex_hull needs at least one point")
+    pts = sorted(set(map(tuple, p.tolist())))
+    if len(pts) <= 2:
+        return np.array(pts)
 
     def chain(seq):
         out = []
@@ -44,16 +47,15 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
             out.append(q)
         return out[:-1]
 
-    hull = chain(pts) + chain(reversed(pts))
-    if len(hull) < 3:
-        raise ValueError("convex_hull: the points are collinear (no polygon)")
-    return np.array(hull)
+    return np.array(chain(pts) + chain(reversed(pts)))
 
 
 def polygon_halfplanes(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(normals (k, 2), offsets (k,)) with n . p <= d inside the convex hull of ``poly``, one
     row per edge of :func:`convex_hull`, n the unit outward normal."""
     h = convex_hull(poly)
+    if len(h) < 3:
+        raise ValueError("polygon_halfplanes: the points are collinear (no polygon)")
     e = np.roll(h, -1, axis=0) - h
     n = np.column_stack([e[:, 1], -e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
     return n, np.einsum("ij,ij->i", n, h)

@@ -179,7 +179,8 @@ def cop_margins(table, foot, threshold: float = 30.0) -> np.ndarray:
     the footprints' corners, so the CoP cannot leave that polygon: 0 is a CoP on its edge (the
     foot tipping over it). A contact off those corners (a sphere on a tread's edge, the shell
     in a stub) can put it outside."""
-    from vbdrake.locomotion.support import convex_hull, signed_distance_to_polygon
+    from vbdrake.geometry import convex_hull
+    from vbdrake.locomotion.support import signed_distance_to_polygon
 
     out = np.full(len(table["t"]), math.nan)
     for i in range(len(out)):

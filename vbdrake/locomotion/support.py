@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from vbdrake.geometry import rot2
+from vbdrake.geometry import convex_hull, rot2
 from vbdrake.parameters import FootGeometry
 
 SUPPORT_PHASES = ("left", "right", "double")
@@ -43,35 +43,6 @@ def polygon_area(poly: np.ndarray) -> float:
     poly = np.asarray(poly, dtype=float)
     x, y = poly[:, 0], poly[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def convex_hull(points) -> np.ndarray:
-    """Convex hull of planar points, counter-clockwise, no repeated or collinear vertices.
-
-    Andrew's monotone chain; exact for duplicates and collinear points. Returns shape (k, 2)
-    with k >= 1 (k < 3 only for degenerate input: one point or a segment).
-    """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    if pts.shape[0] == 0:
-        raise ValueError("convex_hull needs at least one point")
-    pts = np.unique(pts, axis=0)  # sorted by x then y
-    if pts.shape[0] <= 2:
-        return pts
-
-    def cross(o, a, b) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
-            lower.pop()
-        lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def signed_distance_to_polygon(p, poly) -> np.ndarray | float:
