@@ -117,8 +117,7 @@ class WholeBodyController(LeafSystem):
         phase: SupportPhase = self._phase_port.Eval(context)
         held = context.get_discrete_state(self._flags_index).get_value()
         s = held.copy()
-        counted = context.get_discrete_state(self._counters_index).get_value()
-        counts = counted.copy()
+        added = [0, 0]  # this tick's failures, early contacts
         flags, flag_phase = s[0:2], s[2]
         code = phase.support_code
         if code != flag_phase:
@@ -136,7 +135,7 @@ class WholeBodyController(LeafSystem):
                 fn = self._force_port.Eval(context)
                 if fn[idx] > self.early_contact_force:
                     flags[idx] = 1.0
-                    counts[1] += 1
+                    added[1] = 1
             if flags[idx] == 1.0:
                 stance = hm.SIDES
             else:
@@ -152,13 +151,14 @@ class WholeBodyController(LeafSystem):
         self.solve_ms.append(res.solve_ms)
         self.tick_ms.append(res.total_ms)
         if not res.success:
-            counts[0] += 1
+            added[0] = 1
         s[2] = code
         discrete_state.get_mutable_vector(self._u_index).SetFromVector(res.u)
         if not np.array_equal(s, held):  # the update starts from the held values
             discrete_state.get_mutable_vector(self._flags_index).SetFromVector(s)
-        if not np.array_equal(counts, counted):
-            discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counts)
+        if added[0] or added[1]:  # the update starts from the held counters
+            counters = discrete_state.get_mutable_vector(self._counters_index)
+            counters.SetFromVector(counters.CopyToVector() + added)
 
 
 class CenterOfMassEstimator(LeafSystem):
